@@ -1,0 +1,1 @@
+"""skyscale's model: an arm under a UAV, exactly, from its URDF."""

@@ -1,0 +1,168 @@
+"""The UAV's motion at the arm's mount: :class:`BaseMotion`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .exceptions import InvalidInput
+from .validation import as_scalar, as_vector, frozen
+
+#: Magnitude of gravity [m/s²]; the world's z axis points up, gravity down.
+GRAVITY = 9.81
+
+#: Gravity vector in the world frame [m/s²].
+GRAVITY_WORLD = frozen(np.array([0.0, 0.0, -GRAVITY]))
+
+#: How far a quaternion's norm may stray from 1 and still be normalised
+#: silently: float32 telemetry and text round-trips stay far inside it, a
+#: quaternion that is off by more is a bug upstream (wrong order, a scaled
+#: vector), and guessing would hide it.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
+def _normalised_quaternion(name: str, value: object) -> np.ndarray:
+    quat = as_vector(name, value, 4)
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise InvalidInput(
+            name,
+            value,
+            f"quaternion (x, y, z, w) has norm {norm:.6g}; "
+            f"expected 1 within {QUATERNION_NORM_TOLERANCE}",
+        )
+    return quat / norm
+
+
+def quaternion_xyzw_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion given as ``(x, y, z, w)``."""
+    x, y, z, w = quat_xyzw
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class BaseMotion:
+    """Motion of the UAV at the arm's mount, at one instant.
+
+    The world frame has z up; gravity (9.81 m/s², down) is *not* part of
+    ``linear_acceleration``: it is added by the dynamics.
+
+    Args:
+        orientation_xyzw: Attitude of the mount frame in the world frame, as a
+            unit quaternion ``(x, y, z, w)``. A norm within 1e-3 of one is
+            normalised; anything further off raises :class:`InvalidInput`.
+        angular_velocity: Angular velocity of the mount, in the mount frame
+            [rad/s].
+        angular_acceleration: Angular acceleration of the mount, in the mount
+            frame [rad/s²].
+        linear_acceleration: Acceleration of the mount frame's origin, in the
+            world frame [m/s²], gravity excluded (zero in hover).
+
+    Raises:
+        InvalidInput: A vector of the wrong length, NaN/inf, or a quaternion
+            that is not close to unit norm.
+    """
+
+    orientation_xyzw: np.ndarray = (0.0, 0.0, 0.0, 1.0)  # type: ignore[assignment]
+    angular_velocity: np.ndarray = (0.0, 0.0, 0.0)  # type: ignore[assignment]
+    angular_acceleration: np.ndarray = (0.0, 0.0, 0.0)  # type: ignore[assignment]
+    linear_acceleration: np.ndarray = (0.0, 0.0, 0.0)  # type: ignore[assignment]
+    #: Rotation matrix mount → world (R_WM), derived.
+    rotation: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        quat = _normalised_quaternion("base.orientation_xyzw", self.orientation_xyzw)
+        set_ = object.__setattr__
+        set_(self, "orientation_xyzw", frozen(quat))
+        for name in ("angular_velocity", "angular_acceleration", "linear_acceleration"):
+            set_(self, name, frozen(as_vector(f"base.{name}", getattr(self, name), 3)))
+        set_(self, "rotation", frozen(quaternion_xyzw_to_matrix(quat)))
+
+    @classmethod
+    def hover(cls) -> BaseMotion:
+        """The mount level and at rest (or in uniform motion)."""
+        return _HOVER
+
+    @classmethod
+    def tilted(cls, roll: float, pitch: float) -> BaseMotion:
+        """The mount held still at a roll and pitch.
+
+        Args:
+            roll: Rotation about the world x axis [rad], applied first.
+            pitch: Rotation about the world y axis [rad], applied second
+                (``R = R_y(pitch) · R_x(roll)``: Z-Y-X Euler angles, yaw 0).
+        """
+        roll = as_scalar("roll", roll)
+        pitch = as_scalar("pitch", pitch)
+        cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+        cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+        # q_y(pitch) ⊗ q_x(roll), in (x, y, z, w) order
+        return cls(orientation_xyzw=(sr * cp, cr * sp, -sr * sp, cr * cp))
+
+    @classmethod
+    def from_imu(
+        cls,
+        orientation_xyzw: object,
+        angular_velocity: object,
+        specific_force: object,
+        angular_acceleration: object = (0.0, 0.0, 0.0),
+        imu_position: object = (0.0, 0.0, 0.0),
+    ) -> BaseMotion:
+        """Base motion from an IMU rigidly fixed to the UAV, axes along the mount's.
+
+        An accelerometer measures specific force ``f = R_WMᵀ (a_imu − g)``, not
+        acceleration: at rest it reads +9.81 m/s² *up*. So the IMU point's
+        acceleration is ``a_imu = R_WM f + g`` and, the IMU sitting at
+        ``r = imu_position`` from the mount origin, the mount origin's is
+        ``a_mount = a_imu − R_WM (α × r + ω × (ω × r))``.
+
+        Args:
+            orientation_xyzw: Attitude estimate of the mount in the world,
+                quaternion ``(x, y, z, w)``.
+            angular_velocity: Gyroscope reading, mount frame [rad/s].
+            specific_force: Accelerometer reading, mount frame [m/s²].
+            angular_acceleration: Angular acceleration, mount frame [rad/s²]
+                (a differentiated gyro; zero if unknown).
+            imu_position: Position of the IMU in the mount frame [m].
+        """
+        quat = _normalised_quaternion("orientation_xyzw", orientation_xyzw)
+        rot = quaternion_xyzw_to_matrix(quat)
+        omega = as_vector("angular_velocity", angular_velocity, 3)
+        alpha = as_vector("angular_acceleration", angular_acceleration, 3)
+        force = as_vector("specific_force", specific_force, 3)
+        r = as_vector("imu_position", imu_position, 3)
+        a_imu = rot @ force + GRAVITY_WORLD
+        lever = np.cross(alpha, r) + np.cross(omega, np.cross(omega, r))
+        return cls(quat, omega, alpha, a_imu - rot @ lever)
+
+    def as_vector(self) -> np.ndarray:
+        """The 13 numbers ``[x, y, z, w, ω(3), α(3), a(3)]`` used by the CasADi twin."""
+        return np.concatenate(
+            [
+                self.orientation_xyzw,
+                self.angular_velocity,
+                self.angular_acceleration,
+                self.linear_acceleration,
+            ]
+        )
+
+    @classmethod
+    def from_vector(cls, values: object) -> BaseMotion:
+        """Inverse of :meth:`as_vector`."""
+        vec = as_vector("base", values, 13)
+        return cls(vec[0:4], vec[4:7], vec[7:10], vec[10:13])
+
+    @property
+    def gravity_in_mount(self) -> np.ndarray:
+        """Gravity expressed in the mount frame [m/s²]."""
+        return self.rotation.T @ GRAVITY_WORLD
+
+
+_HOVER = BaseMotion()

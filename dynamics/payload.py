@@ -1,0 +1,146 @@
+"""Mass properties of rigid bodies: :class:`RigidInertia` and :class:`Payload`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import InvalidInput
+from .validation import as_scalar, as_vector, frozen
+
+#: Slack for the inertia checks [kg·m²]: URDF files print inertias with a few
+#: significant digits, so exact triangle inequalities fail by rounding.
+_INERTIA_SLACK = 1e-12
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _checked_inertia(value: object, mass: float) -> np.ndarray:
+    if value is None:
+        return np.zeros((3, 3))
+    try:
+        inertia = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput("inertia", value, "is not numeric") from exc
+    if inertia.shape != (3, 3):
+        raise InvalidInput("inertia", value, f"must be 3×3, is {inertia.shape}")
+    if not np.isfinite(inertia).all():
+        raise InvalidInput("inertia", value, "holds NaN or inf")
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=_INERTIA_SLACK):
+        raise InvalidInput("inertia", value, "is not symmetric")
+    principal = np.linalg.eigvalsh(inertia)
+    if principal[0] < -_INERTIA_SLACK:
+        raise InvalidInput("inertia", value, "is not positive semi-definite")
+    if principal[0] + principal[1] < principal[2] - _INERTIA_SLACK:
+        raise InvalidInput(
+            "inertia", value, "violates the triangle inequality of a rigid body"
+        )
+    if mass == 0.0 and principal[2] > _INERTIA_SLACK:
+        raise InvalidInput("inertia", value, "is non-zero for a massless body")
+    return inertia
+
+
+@dataclass(frozen=True)
+class RigidInertia:
+    """Mass, centre of mass and rotational inertia of a rigid body.
+
+    The frame is the owner's to state (:class:`Payload`: the tool frame;
+    :meth:`ArmModel.composite_inertia`: the mount frame).
+
+    Args:
+        mass: Mass [kg], ≥ 0.
+        com: Centre of mass [m], in the frame.
+        inertia: Rotational inertia about the centre of mass, axes of the
+            frame [kg·m²]; ``None`` for a point mass.
+    """
+
+    mass: float
+    com: np.ndarray = (0.0, 0.0, 0.0)  # type: ignore[assignment]
+    inertia: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        mass = as_scalar("mass", self.mass, minimum=0.0)
+        object.__setattr__(self, "mass", mass)
+        object.__setattr__(self, "com", frozen(as_vector("com", self.com, 3)))
+        inertia = _checked_inertia(self.inertia, mass)
+        object.__setattr__(self, "inertia", frozen(inertia))
+
+    def dynamic_parameters(self) -> np.ndarray:
+        """π = ``[m, m·cx, m·cy, m·cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``.
+
+        The inertia entries are about the frame's *origin* (Pinocchio's order
+        and convention) [kg, kg·m, kg·m²].
+        """
+        m, c = self.mass, self.com
+        origin = self.inertia - m * _skew(c) @ _skew(c)  # [kg·m²], about origin
+        return np.array(
+            [
+                m,
+                *(m * c),
+                origin[0, 0],
+                origin[0, 1],
+                origin[1, 1],
+                origin[0, 2],
+                origin[1, 2],
+                origin[2, 2],
+            ]
+        )
+
+    @classmethod
+    def from_dynamic_parameters(cls, params: object) -> RigidInertia:
+        """Inverse of :meth:`dynamic_parameters` (mass must be > 0 unless all zero)."""
+        pi = as_vector("dynamic_parameters", params, 10)
+        m = float(pi[0])
+        if m <= 0.0:
+            if np.any(pi != 0.0):
+                raise InvalidInput(
+                    "dynamic_parameters", params, "mass ≤ 0 with non-zero moments"
+                )
+            return cls(0.0)
+        c = pi[1:4] / m
+        origin = np.array(
+            [[pi[4], pi[5], pi[7]], [pi[5], pi[6], pi[8]], [pi[7], pi[8], pi[9]]]
+        )
+        return cls(m, c, origin + m * _skew(c) @ _skew(c))
+
+    def transformed(
+        self, rotation: np.ndarray, translation: np.ndarray
+    ) -> RigidInertia:
+        """The same body described in a parent frame.
+
+        Args:
+            rotation: Rotation from this frame to the parent (3×3).
+            translation: This frame's origin in the parent [m].
+        """
+        return RigidInertia(
+            self.mass,
+            rotation @ self.com + translation,
+            rotation @ self.inertia @ rotation.T,
+        )
+
+    def __add__(self, other: RigidInertia) -> RigidInertia:
+        """Two bodies, both described in the same frame, as one rigid body."""
+        mass = self.mass + other.mass
+        if mass == 0.0:
+            return RigidInertia(0.0)
+        com = (self.mass * self.com + other.mass * other.com) / mass
+        inertia = np.zeros((3, 3))
+        for body in (self, other):
+            d = body.com - com
+            inertia += body.inertia - body.mass * _skew(d) @ _skew(d)
+        return RigidInertia(mass, com, inertia)
+
+
+@dataclass(frozen=True)
+class Payload(RigidInertia):
+    """The object held by the gripper.
+
+    Args:
+        mass: Payload mass [kg], ≥ 0.
+        com: Payload centre of mass in the tool frame [m].
+        inertia: Inertia about the centre of mass, tool-frame axes [kg·m²];
+            ``None`` for a point mass.
+    """

@@ -1,0 +1,418 @@
+"""Dynamixel servo registers and their calibration to joint torques.
+
+Converts the raw values a Dynamixel MX-28 or AX-18A reports over protocol 1.0
+(Present Position, Present Load) and the ROS ``dynamixel_msgs/MotorState``
+fields into joint angles and torques, and stores per-joint calibrations.
+
+Sign convention: a servo's Present Load sign (bit 10 set = CW) is in the
+servo's own sense, and so is the sign of every fraction and torque a
+:class:`ServoSpec` method returns. Mapping that sense onto the URDF joint's
+positive direction is the job of :attr:`ServoCalibration.direction`. Position
+ticks above ``centre_tick`` give positive angles; if the servo is mounted
+against the joint axis, the URDF must flip the axis to match.
+
+Every conversion takes a scalar or an array (vectorised) and returns the same
+kind. Out-of-range values raise :class:`~dynamics.exceptions.ServoRangeError`,
+NaN, infinities, non-integer register values and voltages outside the
+operating range raise :class:`~dynamics.exceptions.InvalidInput`; either names
+the first offending element (C order).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from dynamics.exceptions import InvalidInput, ServoRangeError
+
+# The Present Load register can only show 1023 of 1024 steps in each direction.
+_LOAD_LIMIT = 1023 / 1024
+_LOAD_SIGN_BIT = 0x400
+_LOAD_MAGNITUDE_MASK = 0x3FF
+_FILE_FORMAT = "skyscale-servo-calibration"
+_FILE_VERSION = 1
+_REAL_TYPES = (int, float, np.integer, np.floating)
+
+
+def _to_array(value, argument: str) -> tuple[np.ndarray, bool]:
+    """Return ``value`` as an array and whether it was a scalar."""
+    arr = np.asarray(value)
+    # Booleans and objects convert silently to numbers, which hides caller bugs.
+    if arr.dtype.kind not in "iuf":
+        raise InvalidInput(argument, value, "must be a real number or array of them")
+    return arr, arr.ndim == 0
+
+
+def _first(arr: np.ndarray, mask: np.ndarray) -> object:
+    """First element of ``arr`` (C order) where ``mask`` holds, as a scalar."""
+    return arr.reshape(-1)[np.flatnonzero(mask)[0]].item()
+
+
+def _finite(value, argument: str) -> tuple[np.ndarray, bool]:
+    """Convert ``value`` to a float array, rejecting NaN and infinities."""
+    arr, scalar = _to_array(value, argument)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        raise InvalidInput(argument, _first(arr, bad), "must be finite")
+    return arr.astype(np.float64), scalar
+
+
+def _out(result: np.ndarray, scalar: bool):
+    """Give back a Python float for scalar input, the array otherwise."""
+    return float(result) if scalar else result
+
+
+@dataclass(frozen=True)
+class ServoSpec:
+    """Datasheet data of one Dynamixel model and its register conversions.
+
+    Attributes:
+        name: Model name, e.g. ``"MX-28"``.
+        ticks_max: Largest Present Position value in [ticks].
+        centre_tick: Position taken as the joint's zero angle in [ticks].
+        deg_per_tick: Position resolution in [deg/tick].
+        stall_torque_points: Datasheet (voltage [V], stall torque [N·m])
+            pairs, sorted by voltage.
+        voltage_range: Operating supply voltage (min, max) in [V].
+        gear_ratio: Gearbox reduction [-].
+        mass_kg: Servo mass in [kg].
+        size_m: Case width, height, depth in [m].
+    """
+
+    name: str
+    ticks_max: int
+    centre_tick: int
+    deg_per_tick: float
+    stall_torque_points: tuple[tuple[float, float], ...]
+    voltage_range: tuple[float, float]
+    gear_ratio: float
+    mass_kg: float
+    size_m: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        # np.interp silently gives nonsense for unsorted points.
+        volts = [v for v, _ in self.stall_torque_points]
+        if not volts or any(b <= a for a, b in itertools.pairwise(volts)):
+            reason = "needs at least one point, with strictly increasing voltages"
+            raise InvalidInput("stall_torque_points", self.stall_torque_points, reason)
+
+    def _register(self, value, argument: str, quantity: str, upper: int):
+        """Validate integer register values in [0, upper]; return int64 array."""
+        arr, scalar = _to_array(value, argument)
+        if arr.dtype.kind == "f":
+            _finite(arr, argument)
+            bad = arr != np.floor(arr)
+            if bad.any():
+                raise InvalidInput(argument, _first(arr, bad), "must be an integer")
+        bad = (arr < 0) | (arr > upper)
+        if bad.any():
+            raise ServoRangeError(self.name, quantity, _first(arr, bad), 0, upper)
+        return arr.astype(np.int64), scalar
+
+    def _check_fraction(self, arr: np.ndarray, quantity: str) -> None:
+        """Reject fractions the Present Load register cannot represent."""
+        bad = np.abs(arr) > _LOAD_LIMIT
+        if bad.any():
+            raise ServoRangeError(
+                self.name, quantity, _first(arr, bad), -_LOAD_LIMIT, _LOAD_LIMIT
+            )
+
+    def ticks_to_rad(self, ticks):
+        """Joint angle in [rad]: 0 at ``centre_tick`` (paper's POS(0, 0)), + above.
+
+        ticks: Position register value in [ticks], integers in [0, ticks_max].
+        """
+        arr, scalar = self._register(ticks, "ticks", "position ticks", self.ticks_max)
+        # Degrees first: tick offsets times deg_per_tick are exact in binary.
+        angle = np.radians((arr - self.centre_tick) * self.deg_per_tick)
+        return _out(angle, scalar)
+
+    def rad_to_ticks(self, angle):
+        """Nearest Present Position in [ticks] (numpy int64) for a joint angle.
+
+        angle: Joint angle in [rad], zero at ``centre_tick``; up to half a tick
+            beyond the register's ends rounds onto the end ticks.
+        """
+        arr, scalar = _finite(angle, "angle")
+        ticks = np.rint(np.degrees(arr) / self.deg_per_tick) + self.centre_tick
+        bad = (ticks < 0) | (ticks > self.ticks_max)
+        if bad.any():
+            ends = self.ticks_to_rad(0), self.ticks_to_rad(self.ticks_max)
+            raise ServoRangeError(self.name, "angle [rad]", _first(arr, bad), *ends)
+        ticks = ticks.astype(np.int64)
+        return np.int64(ticks) if scalar else ticks
+
+    def stall_torque(self, voltage=12.0):
+        """Stall torque in [N·m], piecewise linear through the datasheet points.
+
+        Beyond the outer points the end segments continue. With one datasheet
+        point it is proportional to voltage (assumption: a DC motor's stall
+        current, hence torque, scales with voltage).
+
+        voltage: Supply voltage in [V], within ``voltage_range``.
+        """
+        arr, scalar = _finite(voltage, "voltage")
+        low, high = self.voltage_range
+        bad = (arr < low) | (arr > high)
+        if bad.any():
+            reason = f"outside the {self.name} operating range [{low}, {high}] V"
+            raise InvalidInput("voltage", _first(arr, bad), reason)
+        volts, torques = np.array(self.stall_torque_points, dtype=np.float64).T
+        if volts.size == 1:
+            # Proportional to voltage is a line through the origin.
+            volts, torques = np.r_[0.0, volts], np.r_[0.0, torques]
+        torque = np.interp(arr, volts, torques)
+        # np.interp clamps outside the points; continue the end segments instead.
+        for i, j, outside in ((0, 1, arr < volts[0]), (-1, -2, arr > volts[-1])):
+            slope = (torques[j] - torques[i]) / (volts[j] - volts[i])
+            torque = np.where(outside, torques[i] + slope * (arr - volts[i]), torque)
+        return _out(torque, scalar)
+
+    def load_register_to_fraction(self, raw):
+        """Present Load as a signed fraction of stall torque [-], servo sense.
+
+        The magnitude is (raw & 0x3FF)/1024, as in ROS ``MotorState.load``;
+        negative when bit 10 (CW) is set, so 1024 gives -0.0.
+
+        raw: Present Load (address 40, protocol 1.0) in [counts], 0–2047.
+        """
+        arr, scalar = self._register(raw, "raw", "Present Load", 2047)
+        magnitude = (arr & _LOAD_MAGNITUDE_MASK) / 1024
+        fraction = np.where(arr & _LOAD_SIGN_BIT, -magnitude, magnitude)
+        return _out(fraction, scalar)
+
+    def fraction_to_load_register(self, fraction):
+        """Present Load in [counts] (numpy int64, nearest step) for a fraction.
+
+        Whatever rounds to zero magnitude (-0.0 included) encodes as 0, not 1024.
+
+        fraction: Fraction of stall torque [-], |fraction| <= 1023/1024,
+            negative for CW (servo sense).
+        """
+        arr, scalar = _finite(fraction, "fraction")
+        self._check_fraction(arr, "load fraction")
+        magnitude = np.rint(np.abs(arr) * 1024).astype(np.int64)
+        raw = np.where(
+            (arr < 0) & (magnitude > 0), magnitude | _LOAD_SIGN_BIT, magnitude
+        )
+        return np.int64(raw) if scalar else raw
+
+    def ros_load_to_fraction(self, load):
+        """Fraction of stall torque [-] for ``dynamixel_msgs/MotorState.load``.
+
+        The driver already divides by 1024 and never flips the sign for
+        flipped joints, so this is the identity (after a range check).
+
+        load: The message's ``load`` field [-], |load| <= 1023/1024.
+        """
+        arr, scalar = _finite(load, "load")
+        self._check_fraction(arr, "ROS load")
+        return _out(arr, scalar)
+
+    def fraction_to_ros_load(self, fraction):
+        """``MotorState.load`` [-] the driver would publish: 1/1024 steps.
+
+        fraction: Fraction of stall torque [-], |fraction| <= 1023/1024.
+        """
+        raw = self.fraction_to_load_register(fraction)
+        return self.load_register_to_fraction(raw) + 0.0  # +0.0 turns -0.0 into 0.0
+
+    def _broadcast(self, value, argument: str, voltage):
+        """Validate ``value`` and the stall torque at ``voltage``, broadcast."""
+        arr, scalar = _finite(value, argument)
+        stall = np.asarray(self.stall_torque(voltage))
+        try:
+            np.broadcast_shapes(arr.shape, stall.shape)
+        except ValueError:
+            reason = f"does not broadcast with {argument} of shape {arr.shape}"
+            raise InvalidInput("voltage", voltage, reason) from None
+        return arr, stall, scalar and stall.ndim == 0
+
+    def fraction_to_torque(self, fraction, voltage=12.0):
+        """Uncalibrated torque in [N·m] = fraction × stall torque, servo sense.
+
+        fraction: Fraction of stall torque [-], servo sense.
+        voltage: Supply voltage in [V].
+        """
+        arr, stall, scalar = self._broadcast(fraction, "fraction", voltage)
+        return _out(arr * stall, scalar)
+
+    def torque_to_fraction(self, torque, voltage=12.0):
+        """Fraction of stall torque [-] (unbounded) for an uncalibrated torque.
+
+        torque: Torque in [N·m], servo sense.
+        voltage: Supply voltage in [V].
+        """
+        arr, stall, scalar = self._broadcast(torque, "torque", voltage)
+        return _out(arr / stall, scalar)
+
+
+MX28 = ServoSpec(
+    name="MX-28",
+    ticks_max=4095,  # ROBOTIS e-manual MX-28: 12-bit position, 0–4095
+    centre_tick=2048,  # e-manual: 2048 is the middle (180°) position
+    # e-manual: 360° over 4096 ticks; the paper rounds this to 0.088°/tick.
+    deg_per_tick=360 / 4096,
+    # e-manual MX-28 stall torque at 11.1, 12 and 14.8 V.
+    stall_torque_points=((11.1, 2.3), (12.0, 2.5), (14.8, 3.1)),
+    voltage_range=(10.0, 14.8),  # e-manual operating voltage
+    gear_ratio=193.0,  # e-manual: 193:1
+    mass_kg=0.072,  # e-manual: 72 g for MX-28T/R (77 g for AT/AR)
+    size_m=(0.0356, 0.0506, 0.0355),  # e-manual: 35.6 × 50.6 × 35.5 mm
+)
+
+AX18A = ServoSpec(
+    name="AX-18A",
+    ticks_max=1023,  # ROBOTIS e-manual AX-18A: 10-bit position, 0–1023
+    centre_tick=512,  # e-manual: 512 is the 150° centre
+    # 300° over 1024 ticks puts tick 512 exactly at the e-manual's 150° centre
+    # (the e-manual and paper round this to 0.29°/tick).
+    deg_per_tick=300 / 1024,
+    stall_torque_points=((12.0, 1.8),),  # e-manual: 1.8 N·m at 12 V only
+    voltage_range=(9.0, 12.0),  # e-manual operating voltage
+    gear_ratio=254.0,  # e-manual: 254:1
+    mass_kg=0.0559,  # e-manual: 55.9 g (AX-18F is 54.5 g)
+    size_m=(0.032, 0.050, 0.040),  # e-manual: 32 × 50 × 40 mm
+)
+
+SERVOS: dict[str, ServoSpec] = {"MX-28": MX28, "AX-18A": AX18A}
+
+
+def _real(name: str, value, *, positive: bool = False, non_negative: bool = False):
+    """Validate a finite real calibration field and return it as float."""
+    if isinstance(value, bool) or not isinstance(value, _REAL_TYPES):
+        raise InvalidInput(name, value, "must be a real number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise InvalidInput(name, value, "must be finite")
+    if positive and value <= 0:
+        raise InvalidInput(name, value, "must be > 0")
+    if non_negative and value < 0:
+        raise InvalidInput(name, value, "must be >= 0")
+    return value
+
+
+@dataclass(frozen=True)
+class ServoCalibration:
+    """Maps a servo's uncalibrated torque reading to the URDF joint torque.
+
+    Attributes:
+        gain: Correction factor [-] (the paper's 2.4 for the MX-28, 1.65 for
+            the AX-18A).
+        offset: Joint torque at a zero reading in [N·m].
+        friction: Half-width of the Coulomb friction band in [N·m]: with the
+            joint static, the true joint torque lies within ±friction of the
+            calibrated reading.
+        direction: +1 if the servo's sense matches the URDF joint axis, else -1.
+    """
+
+    gain: float = 1.0
+    offset: float = 0.0
+    friction: float = 0.0
+    direction: int = 1
+
+    def __post_init__(self) -> None:
+        # Normalised to plain floats/ints so to_dict() is always JSON-ready.
+        object.__setattr__(self, "gain", _real("gain", self.gain, positive=True))
+        object.__setattr__(self, "offset", _real("offset", self.offset))
+        friction = _real("friction", self.friction, non_negative=True)
+        object.__setattr__(self, "friction", friction)
+        if isinstance(self.direction, bool) or self.direction not in (1, -1):
+            raise InvalidInput("direction", self.direction, "must be +1 or -1")
+        object.__setattr__(self, "direction", int(self.direction))
+
+    def apply(self, torque_reading):
+        """Joint torque in [N·m] = direction·gain·reading + offset.
+
+        torque_reading: Uncalibrated torque in [N·m], servo sense.
+        """
+        arr, scalar = _finite(torque_reading, "torque_reading")
+        return _out(self.direction * self.gain * arr + self.offset, scalar)
+
+    def invert(self, joint_torque):
+        """Servo torque reading in [N·m] that :meth:`apply` maps to the input.
+
+        joint_torque: Joint torque in [N·m], URDF joint sense.
+        """
+        arr, scalar = _finite(joint_torque, "joint_torque")
+        return _out((arr - self.offset) / (self.direction * self.gain), scalar)
+
+    def to_dict(self) -> dict[str, float | int]:
+        """Return the fields as a JSON-ready dict."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, object]) -> ServoCalibration:
+        """Build a calibration from :meth:`to_dict` output; missing keys default.
+
+        d: Mapping of field names to values; unknown keys are rejected.
+        """
+        if not isinstance(d, Mapping):
+            raise InvalidInput("calibration", d, "must be a mapping")
+        known = [f.name for f in fields(cls)]
+        for key in d:
+            if key not in known:
+                reason = f"unknown key {key!r}; expected some of {', '.join(known)}"
+                raise InvalidInput("calibration", key, reason)
+        return cls(**d)
+
+
+def save_calibration(path, calibrations: Mapping[str, ServoCalibration]) -> None:
+    """Write per-joint calibrations to a JSON file.
+
+    path: File to write (overwritten).
+    calibrations: Joint name → calibration.
+    """
+    joints = {}
+    for name, calibration in calibrations.items():
+        if not isinstance(name, str) or not isinstance(calibration, ServoCalibration):
+            reason = "needs str joint names and ServoCalibration values"
+            raise InvalidInput("calibrations", name, reason)
+        joints[name] = calibration.to_dict()
+    document = {"format": _FILE_FORMAT, "version": _FILE_VERSION, "joints": joints}
+    Path(path).write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
+
+
+def load_calibration(path) -> dict[str, ServoCalibration]:
+    """Read per-joint calibrations written by :func:`save_calibration`.
+
+    path: File to read; FileNotFoundError propagates.
+    Returns joint name → calibration.
+    """
+    text = Path(path).read_text()
+    try:
+        document = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InvalidInput(str(path), text[:80], f"not valid JSON: {err}") from None
+    where = str(path)
+    if not isinstance(document, dict):
+        raise InvalidInput(where, type(document).__name__, "must hold a JSON object")
+    for key in document:
+        if key not in ("format", "version", "joints"):
+            reason = "unknown top-level key; expected format, version, joints"
+            raise InvalidInput(where, key, reason)
+    if document.get("format") != _FILE_FORMAT:
+        reason = f"not a calibration file; expected {_FILE_FORMAT!r}"
+        raise InvalidInput(f"{where}:format", document.get("format"), reason)
+    version = document.get("version")
+    if isinstance(version, bool) or version != _FILE_VERSION:
+        reason = f"unsupported version; expected {_FILE_VERSION}"
+        raise InvalidInput(f"{where}:version", version, reason)
+    joints = document.get("joints")
+    if not isinstance(joints, dict):
+        raise InvalidInput(f"{where}:joints", joints, "must be a JSON object")
+    calibrations = {}
+    for name, entry in joints.items():
+        try:
+            calibrations[name] = ServoCalibration.from_dict(entry)
+        except InvalidInput as err:
+            # Re-raised so the message says which joint of which file is bad.
+            argument = f"{where}:joints.{name}.{err.argument}"
+            raise InvalidInput(argument, err.value, err.reason) from None
+    return calibrations
