@@ -1,0 +1,1 @@
+"""skyscale co-simulation and command line."""
