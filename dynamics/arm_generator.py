@@ -214,10 +214,14 @@ def _annotated(robot: yourdfpy.Robot, notes: dict[str, list[str]], header: str) 
     return etree.tostring(root, xml_declaration=True, encoding="utf-8").decode() + "\n"
 
 
+def _mm(size) -> str:
+    return " × ".join(f"{s * 1000:.1f}" for s in size)
+
+
 def _part_notes(spec: ArmSpec) -> dict[str, list[str]]:
     notes = {
         name: [
-            f"{p.name}: {p.mass * 1000:.2f} g box {' × '.join(f'{s * 1000:.1f}' for s in p.size)} mm "
+            f"{p.name}: {p.mass * 1000:.2f} g box {_mm(p.size)} mm "
             f"centred at z = {p.centre[2] * 1000:.1f} mm ({p.source})"
             for p in parts
         ]
@@ -288,7 +292,10 @@ def shipped_files() -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Write the shipped URDF files into a folder (``python -m dynamics.arm_generator DIR``)."""
+    """Write the shipped URDF files into a folder.
+
+    ``python -m dynamics.arm_generator DIR``
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("directory", type=Path)
     args = parser.parse_args(argv)

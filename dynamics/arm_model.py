@@ -263,7 +263,7 @@ class ArmModel:
         return result
 
     def casadi_twin(self):
-        """The CasADi twin of this model (built once): see :mod:`dynamics.casadi_twin`."""
+        """The CasADi twin of this model, built once (:mod:`dynamics.casadi_twin`)."""
         if self._twin is None:
             from .casadi_twin import CasadiTwin
 

@@ -47,7 +47,7 @@ def quaternion_xyzw_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BaseMotion:
     """Motion of the UAV at the arm's mount, at one instant.
 
@@ -84,6 +84,13 @@ class BaseMotion:
         for name in ("angular_velocity", "angular_acceleration", "linear_acceleration"):
             set_(self, name, frozen(as_vector(f"base.{name}", getattr(self, name), 3)))
         set_(self, "rotation", frozen(quaternion_xyzw_to_matrix(quat)))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, BaseMotion):
+            return NotImplemented
+        return bool(np.array_equal(self.as_vector(), other.as_vector()))
+
+    __hash__ = None  # type: ignore[assignment]  # holds arrays
 
     @classmethod
     def hover(cls) -> BaseMotion:

@@ -118,7 +118,9 @@ class CasadiTwin:
         frames, subspace = {}, {}
         for i in range(2, model.njoints):
             k = i - 2
-            s = pin.getJointJacobian(model, data, i, pin.LOCAL)[:, model.joints[i].idx_v]
+            s = pin.getJointJacobian(model, data, i, pin.LOCAL)[
+                :, model.joints[i].idx_v
+            ]
             placement = model.jointPlacements[i]
             rot_p, pos_p = ca.SX(placement.rotation), ca.SX(placement.translation)
             if np.linalg.norm(s[3:]) > 0.5:  # revolute about s[3:]
@@ -135,7 +137,9 @@ class CasadiTwin:
                 + vel[i].cross(joint_vel)
             )
         force = {
-            i: _body_force(ca.SX(model.inertias[i].toDynamicParameters()), vel[i], acc[i])
+            i: _body_force(
+                ca.SX(model.inertias[i].toDynamicParameters()), vel[i], acc[i]
+            )
             for i in range(1, model.njoints)
         }
         tool = model.frames[arm.tool_frame_id]
@@ -162,13 +166,18 @@ class CasadiTwin:
         wrench = -ca.vertcat(*force[1])
         self.nq = n
         self.torques = ca.Function(
-            TORQUES_NAME, [q, v, a, base, pi], [tau, wrench],
-            ["q", "v", "a", "base", "pi"], ["tau", "wrench"],
+            TORQUES_NAME,
+            [q, v, a, base, pi],
+            [tau, wrench],
+            ["q", "v", "a", "base", "pi"],
+            ["tau", "wrench"],
         )
         self.regressor = ca.Function(
-            REGRESSOR_NAME, [q, v, a, base],
+            REGRESSOR_NAME,
+            [q, v, a, base],
             [ca.jacobian(tau, pi), ca.jacobian(wrench, pi)],
-            ["q", "v", "a", "base"], ["Y", "Y_mount"],
+            ["q", "v", "a", "base"],
+            ["Y", "Y_mount"],
         )
 
     def _args(self, q, v, a, base):

@@ -43,7 +43,7 @@ def _checked_inertia(value: object, mass: float) -> np.ndarray:
     return inertia
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RigidInertia:
     """Mass, centre of mass and rotational inertia of a rigid body.
 
@@ -67,6 +67,17 @@ class RigidInertia:
         object.__setattr__(self, "com", frozen(as_vector("com", self.com, 3)))
         inertia = _checked_inertia(self.inertia, mass)
         object.__setattr__(self, "inertia", frozen(inertia))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, RigidInertia):
+            return NotImplemented
+        return type(self) is type(other) and bool(
+            self.mass == other.mass
+            and np.array_equal(self.com, other.com)
+            and np.array_equal(self.inertia, other.inertia)
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # holds arrays
 
     def dynamic_parameters(self) -> np.ndarray:
         """π = ``[m, m·cx, m·cy, m·cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``.
@@ -134,7 +145,7 @@ class RigidInertia:
         return RigidInertia(mass, com, inertia)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Payload(RigidInertia):
     """The object held by the gripper.
 

@@ -12,24 +12,28 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import MultibodyForces
-from pydrake.multibody.tree import SpatialInertia, UnitInertia
+from pydrake.multibody.tree import (
+    BodyIndex,
+    MultibodyForces,
+    RotationalInertia,
+    SpatialInertia,
+)
 
-from dynamics.base_motion import BaseMotion
-from dynamics.payload import Payload
+from dynamics import BaseMotion, Payload
 
 
 class DrakeArm:
     """A Drake plant of a URDF with a floating root and an optional payload."""
 
-    def __init__(self, urdf_text: str, mount: str, tool: str, joints, payload=None):
+    def __init__(
+        self, urdf_text: str, mount: str, tool: str, joints, payload: Payload | None
+    ):
         plant = MultibodyPlant(time_step=0.0)
         (instance,) = Parser(plant).AddModelsFromString(urdf_text, "urdf")
         self.tool = plant.GetBodyByName(tool)
         if payload is not None and payload.mass > 0:
-            params = payload
             inertia = SpatialInertia.MakeFromCentralInertia(
-                params.mass, params.com, _rotational(params.inertia)
+                payload.mass, payload.com, _rotational(payload.inertia)
             )
             body = plant.AddRigidBody("skyscale_payload", instance, inertia)
             plant.WeldFrames(self.tool.body_frame(), body.body_frame())
@@ -37,14 +41,12 @@ class DrakeArm:
         self.plant = plant
         self.context = plant.CreateDefaultContext()
         self.mount = plant.GetBodyByName(mount)
-        roots = [plant.get_body(b) for b in plant.GetFloatingBaseBodies()]
-        assert len(roots) == 1
-        self.root = roots[0]
+        (root,) = [plant.get_body(b) for b in plant.GetFloatingBaseBodies()]
+        self.root = root
+        # the UAV side (root and all welded to it) is not the arm's: massless,
+        # the floating joint's force is then exactly what the arm needs
         for body in plant.GetBodiesWeldedTo(self.root):
-            if body.index() != plant.world_body().index():
-                body.SetSpatialInertiaInBodyFrame(
-                    self.context, SpatialInertia.Zero()
-                )
+            body.SetSpatialInertiaInBodyFrame(self.context, SpatialInertia.Zero())
         self.joints = [plant.GetJointByName(name) for name in joints]
         self.X_MB = plant.CalcRelativeTransform(
             self.context, self.mount.body_frame(), self.root.body_frame()
@@ -67,9 +69,13 @@ class DrakeArm:
             base.linear_acceleration + np.cross(alpha, r) + np.cross(w, np.cross(w, r))
         )
         vdot = np.zeros(plant.num_velocities())
-        for joint, qi, vi, ai in zip(self.joints, q, v, a):
-            plant.SetPositions(ctx, _set(plant.GetPositions(ctx), joint.position_start(), qi))
-            plant.SetVelocities(ctx, _set(plant.GetVelocities(ctx), joint.velocity_start(), vi))
+        for joint, qi, vi, ai in zip(self.joints, q, v, a, strict=False):
+            plant.SetPositions(
+                ctx, _set(plant.GetPositions(ctx), joint.position_start(), qi)
+            )
+            plant.SetVelocities(
+                ctx, _set(plant.GetVelocities(ctx), joint.velocity_start(), vi)
+            )
             vdot[joint.velocity_start()] = ai
         start = self.root.floating_velocities_start_in_v()
         vdot[start : start + 3] = alpha
@@ -80,7 +86,9 @@ class DrakeArm:
         torque_B, force = tau[start : start + 3], tau[start + 3 : start + 6]
         torque_M = torque_B + np.cross(r, force)  # about the mount origin
         wrench_world = -np.concatenate([force, torque_M])
-        wrench_mount = np.concatenate([R_WM.T @ wrench_world[:3], R_WM.T @ wrench_world[3:]])
+        wrench_mount = np.concatenate(
+            [R_WM.T @ wrench_world[:3], R_WM.T @ wrench_world[3:]]
+        )
         joint_tau = np.array([tau[j.velocity_start()] for j in self.joints])
         return joint_tau, wrench_mount
 
@@ -92,12 +100,32 @@ def _set(vec, index, value):
 
 
 def _rotational(inertia):
-    from pydrake.multibody.tree import RotationalInertia
-
     return RotationalInertia(
-        inertia[0, 0], inertia[1, 1], inertia[2, 2],
-        inertia[0, 1], inertia[0, 2], inertia[1, 2],
+        inertia[0, 0],
+        inertia[1, 1],
+        inertia[2, 2],
+        inertia[0, 1],
+        inertia[0, 2],
+        inertia[1, 2],
     )
 
 
-__all__ = ["DrakeArm", "Payload", "UnitInertia"]
+def drake_composite(drake: DrakeArm, q):
+    """Mass, CoM and central inertia of the arm (+payload) in the mount frame."""
+    plant, ctx = drake.plant, drake.context
+    plant.SetFreeBodyPose(ctx, drake.root, drake.X_MB)  # mount frame = world
+    for joint, qi in zip(drake.joints, q, strict=False):
+        plant.SetPositions(
+            ctx, _set(plant.GetPositions(ctx), joint.position_start(), qi)
+        )
+    welded = {b.index() for b in plant.GetBodiesWeldedTo(drake.root)}
+    welded.add(plant.world_body().index())
+    everything = [
+        plant.get_body(BodyIndex(i)).index() for i in range(plant.num_bodies())
+    ]
+    bodies = [index for index in everything if index not in welded]
+    spatial = plant.CalcSpatialInertia(ctx, plant.world_frame(), bodies)
+    mass = spatial.get_mass()
+    com = spatial.get_com()
+    central = spatial.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
+    return mass, com, central

@@ -1,0 +1,136 @@
+"""The ``skyscale`` command line.
+
+``skyscale model`` summarises an arm and tabulates its static joint torques
+at the paper's poses, with and without a payload.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from dynamics import ArmModel, DynamicsError, Payload
+
+#: The paper's experiment poses, POS(joint 1 [°], joint 2 [°]).
+PAPER_POSES = ((0.0, 90.0), (45.0, 45.0), (90.0, 0.0))
+
+
+def _pose(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"pose {text!r} is not comma-separated degrees, e.g. 45,45"
+        ) from exc
+
+
+def model_report(
+    arm: ArmModel, poses_deg: Sequence[Sequence[float]], payload_mass: float
+) -> str:
+    """The text ``skyscale model`` prints: the arm and its static torques.
+
+    Args:
+        arm: The arm.
+        poses_deg: Joint angles of each pose [°], nq per pose.
+        payload_mass: Point mass at the tool frame for the loaded columns [kg].
+    """
+    lines = [repr(arm), f"  from {arm.chain.source}"]
+    limits = zip(arm.joint_names, arm.lower_limits, arm.upper_limits, strict=True)
+    for name, lo, hi in limits:
+        lines.append(
+            f"  {name:<12} limits [{np.degrees(lo):7.1f}°, {np.degrees(hi):6.1f}°]"
+        )
+    model = arm.model
+    for i in range(2, model.njoints):
+        body = model.inertias[i]
+        lines.append(
+            f"  moved by {model.names[i]:<12} {body.mass * 1000:8.2f} g, "
+            f"CoM {np.round(body.lever * 1000, 2)} mm (joint frame)"
+        )
+    arm_mass = arm.composite_inertia(np.zeros(arm.nq)).mass
+    lines.append(
+        f"  arm mass {arm_mass * 1000:.1f} g; rigid on the mount (loads no joint) "
+        f"{arm.mount_inertia.mass * 1000:.1f} g"
+    )
+    payload = Payload(payload_mass)
+    header = "  ".join(
+        f"{n + ' ' + label:>22}"
+        for n in arm.joint_names
+        for label in ("empty", f"+{payload_mass:g} kg")
+    )
+    lines += ["", "Static joint torques in hover [N·m]", f"{'pose [°]':<18}{header}"]
+    for pose in poses_deg:
+        q = np.radians(pose)
+        empty = arm.joint_torques(q)
+        loaded = arm.joint_torques(q, payload=payload)
+        pairs = zip(empty, loaded, strict=True)
+        cells = "  ".join(f"{x:22.4f}" for pair in pairs for x in pair)
+        label = "POS(" + ", ".join(f"{p:g}" for p in pose) + ")"
+        lines.append(f"{label:<18}{cells}")
+    return "\n".join(lines)
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    arm = ArmModel.from_urdf(args.urdf, mount_frame=args.mount, tool_frame=args.tool)
+    if args.pose:
+        poses = args.pose
+    elif arm.nq == len(PAPER_POSES[0]):
+        poses = PAPER_POSES
+    else:
+        poses = [tuple([0.0] * arm.nq)]
+    for pose in poses:
+        if len(pose) != arm.nq:
+            print(
+                f"skyscale: pose {pose} has {len(pose)} angles, arm has {arm.nq}",
+                file=sys.stderr,
+            )
+            return 2
+    print(model_report(arm, poses, args.payload))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``skyscale`` command."""
+    parser = argparse.ArgumentParser(
+        prog="skyscale",
+        description="Weigh what a drone's arm is holding.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    model = sub.add_parser("model", help="summarise an arm and its static torques")
+    model.add_argument(
+        "--urdf", default=None, help="URDF file (default: the paper's arm)"
+    )
+    model.add_argument("--mount", default="mount", help="mount link (default: mount)")
+    model.add_argument("--tool", default="gripper", help="tool link (default: gripper)")
+    model.add_argument(
+        "--pose",
+        type=_pose,
+        action="append",
+        help="joint angles in degrees, comma-separated (repeatable; "
+        "default: the paper's POS(0,90), POS(45,45), POS(90,0))",
+    )
+    model.add_argument(
+        "--payload",
+        type=float,
+        default=0.273,
+        help="payload mass for the loaded columns [kg] (default: 0.273)",
+    )
+    model.set_defaults(run=_cmd_model)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``skyscale`` command; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (DynamicsError, ValueError) as exc:
+        print(f"skyscale: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""The ``skyscale`` command line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from dynamics import ArmModel, Payload
+
+
+def test_model_prints_the_paper_table(capsys):
+    assert main(["model"]) == 0
+    out = capsys.readouterr().out
+    arm = ArmModel.from_urdf()
+    for pose in [(0, 90), (45, 45), (90, 0)]:
+        row = next(line for line in out.splitlines() if line.startswith(f"POS{pose}"))
+        numbers = [float(x) for x in row.split(")")[1].split()]
+        q = np.radians(pose)
+        empty = arm.joint_torques(q)
+        loaded = arm.joint_torques(q, payload=Payload(0.273))
+        expected = [empty[0], loaded[0], empty[1], loaded[1]]
+        np.testing.assert_allclose(numbers, expected, atol=5e-5)  # printed to 1e-4
+    assert "joint1" in out and "0.273 kg" in out
+
+
+def test_model_on_another_urdf_and_pose(capsys):
+    from dynamics import example_robot_data_urdf
+
+    path = example_robot_data_urdf("borinot_description/urdf/borinot_flying_arm_2.urdf")
+    code = main(
+        [
+            "model",
+            "--urdf",
+            str(path),
+            "--mount",
+            "borinot__base_link",
+            "--tool",
+            "flying_arm_2__ee",
+            "--pose",
+            "10,20",
+        ]
+    )
+    assert code == 0
+    assert "POS(10, 20)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["model", "--urdf", "missing.urdf"], "missing.urdf"),
+        (["model", "--tool", "hand"], "'hand'"),
+        (["model", "--pose", "10,20,30"], "has 3 angles"),
+    ],
+)
+def test_errors_exit_2_with_a_message(capsys, argv, message):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_console_script_runs():
+    result = subprocess.run(
+        [sys.executable, "-m", "cosim.cli", "model"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "Static joint torques" in result.stdout

@@ -1,0 +1,46 @@
+"""Pinocchio's dynamics (``ArmModel``) against Drake's, on every URDF."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import random_base, random_payload, stripped_urdf
+from drake_reference import DrakeArm, drake_composite
+
+# Both are exact recursive algorithms in float64: they agree to round-off,
+# which for torques of order 1–10 N·m is far below 1e-9.
+TOL = 1e-9
+
+
+@pytest.mark.parametrize("with_payload", [False, True], ids=["empty", "payload"])
+def test_inverse_dynamics_and_mount_wrench_equal_drake(case, with_payload):
+    rng = np.random.default_rng(7)
+    arm = case.arm()
+    payload = random_payload(rng) if with_payload else None
+    drake = DrakeArm(
+        stripped_urdf(case.path), case.mount, case.tool, arm.joint_names, payload
+    )
+    for _ in range(20):
+        q, v, a = (rng.normal(size=arm.nq) for _ in range(3))
+        base = random_base(rng)
+        tau_ref, wrench_ref = drake.inverse_dynamics(q, v, a, base)
+        tau = arm.joint_torques(q, v, a, base, payload)
+        wrench = arm.mount_wrench(q, v, a, base, payload)
+        np.testing.assert_allclose(tau, tau_ref, rtol=0, atol=TOL)
+        np.testing.assert_allclose(wrench, wrench_ref, rtol=0, atol=TOL)
+
+
+def test_composite_inertia_equals_drake(case):
+    rng = np.random.default_rng(8)
+    arm = case.arm()
+    payload = random_payload(rng)
+    drake = DrakeArm(
+        stripped_urdf(case.path), case.mount, case.tool, arm.joint_names, payload
+    )
+    for _ in range(5):
+        q = rng.normal(size=arm.nq)
+        mass, com, inertia = drake_composite(drake, q)
+        ours = arm.composite_inertia(q, payload)
+        assert ours.mass == pytest.approx(mass, rel=1e-12)
+        np.testing.assert_allclose(ours.com, com, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ours.inertia, inertia, rtol=0, atol=1e-12)

@@ -1,0 +1,164 @@
+"""The payload regressor, and the CasADi twin against Pinocchio (Python and C)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import CASES, random_base, random_payload
+
+from dynamics import BaseMotion, Payload
+
+TOL = 1e-10  # exact algorithms in float64: round-off only
+
+
+def _state(rng, arm):
+    return (*(rng.normal(size=arm.nq) for _ in range(3)), random_base(rng))
+
+
+def test_payload_torque_is_regressor_times_parameters(case):
+    rng = np.random.default_rng(11)
+    arm = case.arm()
+    for _ in range(20):
+        q, v, a, base = _state(rng, arm)
+        payload = random_payload(rng)
+        pi = payload.dynamic_parameters()
+        diff = arm.joint_torques(q, v, a, base, payload) - arm.joint_torques(
+            q, v, a, base
+        )
+        np.testing.assert_allclose(
+            diff, arm.payload_regressor(q, v, a, base) @ pi, rtol=0, atol=TOL
+        )
+        wdiff = arm.mount_wrench(q, v, a, base, payload) - arm.mount_wrench(
+            q, v, a, base
+        )
+        np.testing.assert_allclose(
+            wdiff, arm.mount_wrench_regressor(q, v, a, base) @ pi, rtol=0, atol=TOL
+        )
+
+
+def test_regressor_shape_and_static_mass_column(case):
+    arm = case.arm()
+    q = np.full(arm.nq, 0.3)
+    y = arm.payload_regressor(q)
+    assert y.shape == (arm.nq, 10)
+    # in hover at rest a point mass m at the tool origin loads the joints by
+    # m·(column 0): the same as a Payload(m) there
+    np.testing.assert_allclose(
+        y[:, 0] * 0.2,
+        arm.joint_torques(q, payload=Payload(0.2)) - arm.joint_torques(q),
+        rtol=0,
+        atol=TOL,
+    )
+
+
+def test_casadi_twin_equals_pinocchio(case):
+    rng = np.random.default_rng(12)
+    arm = case.arm()
+    twin = arm.casadi_twin()
+    for _ in range(20):
+        q, v, a, base = _state(rng, arm)
+        payload = random_payload(rng)
+        tau, wrench = twin.torques(
+            q, v, a, base.as_vector(), payload.dynamic_parameters()
+        )
+        np.testing.assert_allclose(
+            np.asarray(tau).ravel(),
+            arm.joint_torques(q, v, a, base, payload),
+            rtol=0,
+            atol=TOL,
+        )
+        np.testing.assert_allclose(
+            np.asarray(wrench).ravel(),
+            arm.mount_wrench(q, v, a, base, payload),
+            rtol=0,
+            atol=TOL,
+        )
+        y, y_mount = twin.regressor(q, v, a, base.as_vector())
+        np.testing.assert_allclose(
+            np.asarray(y), arm.payload_regressor(q, v, a, base), rtol=0, atol=TOL
+        )
+        np.testing.assert_allclose(
+            np.asarray(y_mount),
+            arm.mount_wrench_regressor(q, v, a, base),
+            rtol=0,
+            atol=TOL,
+        )
+
+
+def test_twin_convenience_methods_default_to_hover():
+    from dynamics import ArmModel
+
+    arm = ArmModel.from_urdf()
+    twin = arm.casadi_twin()
+    q = np.radians([45, 45])
+    np.testing.assert_allclose(
+        twin.joint_torques(q, payload=Payload(0.273)),
+        arm.joint_torques(q, payload=Payload(0.273)),
+        atol=TOL,
+    )
+    np.testing.assert_allclose(
+        twin.payload_regressor(q), arm.payload_regressor(q), atol=TOL
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+@pytest.mark.parametrize("case_id", ["paper_arm", "hextilt_flying_arm_5"])
+def test_generated_c_compiles_and_matches(tmp_path, case_id):
+    case = next(c for c in CASES if c.id == case_id)
+    arm = case.arm()
+    source = arm.casadi_twin().generate_c(tmp_path)
+    library = tmp_path / "libskyscale_twin.so"
+    subprocess.run(
+        [
+            "gcc",
+            "-O2",
+            "-fPIC",
+            "-shared",
+            "-Wall",
+            "-Werror",
+            str(source),
+            "-o",
+            str(library),
+            "-lm",
+        ],
+        check=True,
+    )
+    torques = ca.external("skyscale_torques", str(library))
+    regressor = ca.external("skyscale_regressor", str(library))
+    rng = np.random.default_rng(13)
+    for _ in range(10):
+        q, v, a, base = _state(rng, arm)
+        payload = random_payload(rng)
+        tau, wrench = torques(q, v, a, base.as_vector(), payload.dynamic_parameters())
+        np.testing.assert_allclose(
+            np.asarray(tau).ravel(), arm.joint_torques(q, v, a, base, payload), atol=TOL
+        )
+        np.testing.assert_allclose(
+            np.asarray(wrench).ravel(),
+            arm.mount_wrench(q, v, a, base, payload),
+            atol=TOL,
+        )
+        y, _ = regressor(q, v, a, base.as_vector())
+        np.testing.assert_allclose(
+            np.asarray(y), arm.payload_regressor(q, v, a, base), atol=TOL
+        )
+
+
+def test_twin_normalises_its_quaternion():
+    from dynamics import ArmModel
+
+    arm = ArmModel.from_urdf()
+    twin = arm.casadi_twin()
+    base = BaseMotion.tilted(0.2, -0.1)
+    q = np.radians([30, 40])
+    scaled = base.as_vector()
+    scaled[:4] *= 3.0
+    tau, _ = twin.torques(q, np.zeros(2), np.zeros(2), scaled, np.zeros(10))
+    np.testing.assert_allclose(
+        np.asarray(tau).ravel(), arm.joint_torques(q, base=base), atol=TOL
+    )
