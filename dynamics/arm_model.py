@@ -64,6 +64,9 @@ class ArmModel:
         self.model = model
         self.data = model.createData()
         self.tool_frame_id = model.getFrameId(chain.tool_frame)
+        tool = model.frames[self.tool_frame_id]
+        self._tool_joint = tool.parentJoint
+        self._tool_placement = tool.placement
         self._nq = len(chain.joint_names)
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
@@ -137,14 +140,14 @@ class ArmModel:
         self._v[6:] = self._zero if v is None else as_vector("v", v, n)
         self._a[6:] = self._zero if a is None else as_vector("a", a, n)
         base = _HOVER if base is None else base
-        if not isinstance(base, BaseMotion):
+        if type(base) is not BaseMotion and not isinstance(base, BaseMotion):
             raise TypeError(f"base must be a BaseMotion, got {type(base).__name__}")
         self._q[3:7] = base.orientation_xyzw  # Pinocchio's free flyer: xyzw
         # The mount origin's velocity is taken as zero at this instant: it
         # drops out of the dynamics (Galilean invariance), and with it the
         # body-frame derivative of the twist is R_WMᵀ a plus α.
         self._v[3:6] = base.angular_velocity
-        self._a[0:3] = base.rotation.T @ base.linear_acceleration
+        self._a[0:3] = base.linear_acceleration_mount
         self._a[3:6] = base.angular_acceleration
 
     def _payload_params(self, payload: Payload | None) -> np.ndarray | None:
@@ -158,10 +161,20 @@ class ArmModel:
         """RNEA on the free-flyer model: mount wrench (6) then joint torques (nq)."""
         pi = self._payload_params(payload)
         self._load_state(q, v, a, base)
-        tau = pin.rnea(self.model, self.data, self._q, self._v, self._a).copy()
-        if pi is not None:
-            tau += self._full_regressor() @ pi
-        return tau
+        model = self.model
+        if pi is None or pi[0] == 0.0:
+            return pin.rnea(model, self.data, self._q, self._v, self._a).copy()
+        # One RNEA pass with the payload welded to the tool's body: cheaper
+        # than regressor and Jacobian, and the same rigid-body physics.
+        joint = self._tool_joint
+        own = model.inertias[joint].copy()  # the vector hands out references
+        model.inertias[joint] = own + self._tool_placement.act(
+            pin.Inertia.FromDynamicParameters(pi)
+        )
+        try:
+            return pin.rnea(model, self.data, self._q, self._v, self._a).copy()
+        finally:
+            model.inertias[joint] = own
 
     def _full_regressor(self) -> np.ndarray:
         """Payload regressor over all 6 + nq generalized forces (after RNEA)."""

@@ -76,6 +76,8 @@ class BaseMotion:
     linear_acceleration: np.ndarray = (0.0, 0.0, 0.0)  # type: ignore[assignment]
     #: Rotation matrix mount → world (R_WM), derived.
     rotation: np.ndarray = field(init=False, repr=False, compare=False)
+    #: ``linear_acceleration`` in the mount frame [m/s²], derived.
+    linear_acceleration_mount: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         quat = _normalised_quaternion("base.orientation_xyzw", self.orientation_xyzw)
@@ -83,7 +85,9 @@ class BaseMotion:
         set_(self, "orientation_xyzw", frozen(quat))
         for name in ("angular_velocity", "angular_acceleration", "linear_acceleration"):
             set_(self, name, frozen(as_vector(f"base.{name}", getattr(self, name), 3)))
-        set_(self, "rotation", frozen(quaternion_xyzw_to_matrix(quat)))
+        rotation = frozen(quaternion_xyzw_to_matrix(quat))
+        set_(self, "rotation", rotation)
+        set_(self, "linear_acceleration_mount", frozen(rotation.T @ self.linear_acceleration))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, BaseMotion):

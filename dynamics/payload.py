@@ -67,6 +67,8 @@ class RigidInertia:
         object.__setattr__(self, "com", frozen(as_vector("com", self.com, 3)))
         inertia = _checked_inertia(self.inertia, mass)
         object.__setattr__(self, "inertia", frozen(inertia))
+        # π is asked for on every torque call: compute it once
+        object.__setattr__(self, "_params", frozen(self._compute_parameters()))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, RigidInertia):
@@ -80,11 +82,14 @@ class RigidInertia:
     __hash__ = None  # type: ignore[assignment]  # holds arrays
 
     def dynamic_parameters(self) -> np.ndarray:
-        """π = ``[m, m·cx, m·cy, m·cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``.
+        """π = ``[m, m·cx, m·cy, m·cz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`` (read-only).
 
         The inertia entries are about the frame's *origin* (Pinocchio's order
         and convention) [kg, kg·m, kg·m²].
         """
+        return self._params  # type: ignore[attr-defined]
+
+    def _compute_parameters(self) -> np.ndarray:
         m, c = self.mass, self.com
         origin = self.inertia - m * _skew(c) @ _skew(c)  # [kg·m²], about origin
         return np.array(

@@ -7,9 +7,13 @@ They sit on the hot path of every torque call, so they do as little as they can.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .exceptions import InvalidInput
+
+_FLOAT = np.dtype(np.float64)
 
 
 def as_vector(name: str, value: object, size: int) -> np.ndarray:
@@ -23,6 +27,12 @@ def as_vector(name: str, value: object, size: int) -> np.ndarray:
     Raises:
         InvalidInput: Wrong shape, not numeric, or a NaN/inf entry.
     """
+    if type(value) is np.ndarray and value.dtype == _FLOAT and value.shape == (size,):
+        # fast path: x·x is finite exactly when every entry is (barring
+        # overflow beyond 1e154, which the full check below then settles)
+        if math.isfinite(value @ value) or np.isfinite(value).all():
+            return value
+        raise InvalidInput(name, value, "holds NaN or inf")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
