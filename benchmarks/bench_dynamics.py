@@ -43,7 +43,8 @@ int main(int argc, char** argv) {
   casadi_int n_arg, n_res, n_iw, n_w;
   skyscale_regressor_work(&n_arg, &n_res, &n_iw, &n_w);
   casadi_real q[2] = {0.7, 0.8}, v[2] = {0.1, -0.2}, a[2] = {0.3, 0.4};
-  casadi_real base[13] = {0.05, 0.1, 0.0, 0.99373, 0.1, 0.2, 0.3, 0.0, 0.1, 0.0, 0.5, 0.0, 1.0};
+  casadi_real base[13] = {0.05, 0.1, 0.0, 0.99373, 0.1, 0.2, 0.3,
+                          0.0, 0.1, 0.0, 0.5, 0.0, 1.0};
   casadi_real y[20], y_mount[60];
   const casadi_real* arg[16] = {q, v, a, base};
   casadi_real* res[16] = {y, y_mount};
@@ -53,7 +54,11 @@ int main(int argc, char** argv) {
   volatile double sink = 0;
   for (int b = 0; b < batches; ++b) {
     double t0 = now();
-    for (int i = 0; i < calls; ++i) { q[0] += 1e-9; skyscale_regressor(arg, res, iw, w, 0); sink += y[0]; }
+    for (int i = 0; i < calls; ++i) {
+      q[0] += 1e-9;  /* defeat hoisting: a new input every call */
+      skyscale_regressor(arg, res, iw, w, 0);
+      sink += y[0];
+    }
     per_call[b] = (now() - t0) / calls;
   }
   qsort(per_call, batches, sizeof(double), cmp);

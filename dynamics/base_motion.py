@@ -87,7 +87,8 @@ class BaseMotion:
             set_(self, name, frozen(as_vector(f"base.{name}", getattr(self, name), 3)))
         rotation = frozen(quaternion_xyzw_to_matrix(quat))
         set_(self, "rotation", rotation)
-        set_(self, "linear_acceleration_mount", frozen(rotation.T @ self.linear_acceleration))
+        accel_mount = frozen(rotation.T @ self.linear_acceleration)
+        set_(self, "linear_acceleration_mount", accel_mount)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, BaseMotion):

@@ -110,15 +110,24 @@ def _rotational(inertia):
     )
 
 
-def drake_composite(drake: DrakeArm, q):
-    """Mass, CoM and central inertia of the arm (+payload) in the mount frame."""
-    plant, ctx = drake.plant, drake.context
+def drake_composite(drake: DrakeArm, q, whole_vehicle: bool = False):
+    """Mass, CoM and central inertia of the arm (+payload) in the mount frame.
+
+    With ``whole_vehicle`` the bodies welded to the root (UAV side) count too,
+    with the masses of the URDF.
+    """
+    plant = drake.plant
+    ctx = plant.CreateDefaultContext() if whole_vehicle else drake.context
     plant.SetFreeBodyPose(ctx, drake.root, drake.X_MB)  # mount frame = world
     for joint, qi in zip(drake.joints, q, strict=False):
         plant.SetPositions(
             ctx, _set(plant.GetPositions(ctx), joint.position_start(), qi)
         )
-    welded = {b.index() for b in plant.GetBodiesWeldedTo(drake.root)}
+    welded = (
+        set()
+        if whole_vehicle
+        else {b.index() for b in plant.GetBodiesWeldedTo(drake.root)}
+    )
     welded.add(plant.world_body().index())
     everything = [
         plant.get_body(BodyIndex(i)).index() for i in range(plant.num_bodies())

@@ -44,3 +44,32 @@ def test_composite_inertia_equals_drake(case):
         assert ours.mass == pytest.approx(mass, rel=1e-12)
         np.testing.assert_allclose(ours.com, com, rtol=0, atol=1e-12)
         np.testing.assert_allclose(ours.inertia, inertia, rtol=0, atol=1e-12)
+
+
+def test_whole_vehicle_inertia_equals_drake(case):
+    rng = np.random.default_rng(9)
+    arm = case.arm()
+    payload = random_payload(rng)
+    drake = DrakeArm(
+        stripped_urdf(case.path), case.mount, case.tool, arm.joint_names, payload
+    )
+    q = rng.normal(size=arm.nq)
+    mass, com, inertia = drake_composite(drake, q, whole_vehicle=True)
+    ours = arm.composite_inertia(q, payload, vehicle=arm.mount_inertia)
+    assert ours.mass == pytest.approx(mass, rel=1e-12)
+    np.testing.assert_allclose(ours.com, com, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours.inertia, inertia, rtol=0, atol=1e-12)
+
+
+def test_mount_wrench_in_hover_is_the_weight(case):
+    # independent of Drake: at rest, the arm pulls on the mount with its weight
+    # acting at its centre of mass
+    rng = np.random.default_rng(10)
+    arm = case.arm()
+    payload = random_payload(rng)
+    q = rng.normal(size=arm.nq)
+    body = arm.composite_inertia(q, payload)
+    weight = np.array([0.0, 0.0, -9.81 * body.mass])
+    wrench = arm.mount_wrench(q, payload=payload)
+    np.testing.assert_allclose(wrench[:3], weight, rtol=0, atol=TOL)
+    np.testing.assert_allclose(wrench[3:], np.cross(body.com, weight), rtol=0, atol=TOL)
