@@ -30,35 +30,22 @@ def test_inverse_dynamics_and_mount_wrench_equal_drake(case, with_payload):
         np.testing.assert_allclose(wrench, wrench_ref, rtol=0, atol=TOL)
 
 
-def test_composite_inertia_equals_drake(case):
+@pytest.mark.parametrize("whole_vehicle", [False, True], ids=["arm", "vehicle"])
+def test_composite_inertia_equals_drake(case, whole_vehicle):
     rng = np.random.default_rng(8)
     arm = case.arm()
     payload = random_payload(rng)
     drake = DrakeArm(
         stripped_urdf(case.path), case.mount, case.tool, arm.joint_names, payload
     )
+    vehicle = arm.mount_inertia if whole_vehicle else None
     for _ in range(5):
         q = rng.normal(size=arm.nq)
-        mass, com, inertia = drake_composite(drake, q)
-        ours = arm.composite_inertia(q, payload)
+        mass, com, inertia = drake_composite(drake, q, whole_vehicle)
+        ours = arm.composite_inertia(q, payload, vehicle=vehicle)
         assert ours.mass == pytest.approx(mass, rel=1e-12)
         np.testing.assert_allclose(ours.com, com, rtol=0, atol=1e-12)
         np.testing.assert_allclose(ours.inertia, inertia, rtol=0, atol=1e-12)
-
-
-def test_whole_vehicle_inertia_equals_drake(case):
-    rng = np.random.default_rng(9)
-    arm = case.arm()
-    payload = random_payload(rng)
-    drake = DrakeArm(
-        stripped_urdf(case.path), case.mount, case.tool, arm.joint_names, payload
-    )
-    q = rng.normal(size=arm.nq)
-    mass, com, inertia = drake_composite(drake, q, whole_vehicle=True)
-    ours = arm.composite_inertia(q, payload, vehicle=arm.mount_inertia)
-    assert ours.mass == pytest.approx(mass, rel=1e-12)
-    np.testing.assert_allclose(ours.com, com, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(ours.inertia, inertia, rtol=0, atol=1e-12)
 
 
 def test_mount_wrench_in_hover_is_the_weight(case):
