@@ -12,6 +12,9 @@ import yourdfpy
 from dynamics import ArmModel, BaseMotion, Payload, example_robot_data_urdf, urdf_path
 
 
+DATA = Path(__file__).parent / "data"
+
+
 @dataclass(frozen=True)
 class UrdfCase:
     """A URDF file with the mount and tool links skyscale should use."""
@@ -49,6 +52,7 @@ def urdf_cases() -> list[UrdfCase]:
             "flying_arm_5__gripper",
         ),
         UrdfCase("so100", erd("so_arm_description/urdf/so100.urdf"), "base", "jaw"),
+        UrdfCase("mixed_joints", DATA / "mixed_joints.urdf", "mount", "hand"),
     ]
 
 
