@@ -1,0 +1,1 @@
+"""skyscale's estimators of payload mass and centre of mass."""

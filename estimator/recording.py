@@ -1,0 +1,327 @@
+"""A run of servo and UAV data, column by column: :class:`Recording`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dynamics import BaseMotion
+from dynamics.exceptions import DynamicsError
+from dynamics.servo import ServoSpec
+
+from .exceptions import BadSample, BadShape
+
+#: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.
+BASE_COLUMNS = 13
+_HOVER = BaseMotion.hover().as_vector()
+
+
+def _first_bad(mask: np.ndarray) -> int:
+    return int(np.flatnonzero(mask.reshape(mask.shape[0], -1).any(axis=1))[0])
+
+
+def _matrix(name: str, value, n: int, width: int | None) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise BadShape(name, np.shape(value), "numbers") from exc
+    if arr.ndim == 1 and width in (None, 1) and name != "t":
+        arr = arr.reshape(-1, 1)
+    expected = f"({n}, {width if width else 'nq'})"
+    if arr.ndim != 2 or arr.shape[0] != n or (width and arr.shape[1] != width):
+        raise BadShape(name, arr.shape, expected)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        k = _first_bad(bad)
+        raise BadSample(k, name, arr[k], "NaN or inf")
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """Samples of one run, in SI units, one row per sample.
+
+    Args:
+        t: Sample times (N,) [s], strictly increasing.
+        q: Joint angles (N, nq) [rad].
+        tau: Measured joint torques (N, nq) [N·m] (servo readings converted
+            by the datasheet, before any calibration).
+        v: Joint velocities (N, nq) [rad/s]; ``None`` for zero.
+        a: Joint accelerations (N, nq) [rad/s²]; ``None`` for zero.
+        base: The UAV's motion: ``None`` (hover), one :class:`BaseMotion` for
+            every sample, or an (N, 13) array of
+            :meth:`BaseMotion.as_vector` rows (quaternion ``x, y, z, w``).
+        truth: Ground truth if known, arrays with N rows (``"mass"`` (N,)
+            [kg], ``"com"`` (N, 3) [m, tool frame], ``"tau"`` (N, nq) [N·m]).
+        raw: The raw readings the SI columns came from (ticks, load registers),
+            kept as they were.
+        saturated: (N, nq) True where a load reading was at its ±100 % limit:
+            the true torque is then only bounded, not known.
+
+    Raises:
+        BadShape: A field of the wrong shape.
+        BadSample: A NaN/inf entry, or a time not after the previous one; the
+            error names the sample index and the field.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    v: np.ndarray | None = None
+    a: np.ndarray | None = None
+    base: object = None
+    truth: Mapping[str, np.ndarray] | None = None
+    raw: Mapping[str, np.ndarray] = field(default_factory=dict)
+    saturated: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        t = np.array(self.t, dtype=float).reshape(-1)
+        n = t.shape[0]
+        t = _matrix("t", t.reshape(n, 1), n, 1).reshape(n)
+        steps = np.diff(t)
+        if (steps <= 0).any():
+            k = int(np.flatnonzero(steps <= 0)[0]) + 1
+            raise BadSample(k, "t", t[k], f"not after sample {k - 1} at {t[k - 1]!r} s")
+        set_(self, "t", t)
+        q = _matrix("q", self.q, n, None)
+        nq = q.shape[1]
+        set_(self, "q", q)
+        set_(self, "tau", _matrix("tau", self.tau, n, nq))
+        for name in ("v", "a"):
+            value = getattr(self, name)
+            set_(self, name, None if value is None else _matrix(name, value, n, nq))
+        set_(self, "base", self._base_array(self.base, n))
+        truth = {} if self.truth is None else dict(self.truth)
+        for key, value in truth.items():
+            arr = np.array(value, dtype=float)
+            if arr.shape[:1] != (n,):
+                raise BadShape(f"truth[{key!r}]", arr.shape, f"{n} rows")
+            arr.flags.writeable = False
+            truth[key] = arr
+        set_(self, "truth", truth or None)
+        set_(self, "raw", {k: np.asarray(v) for k, v in dict(self.raw).items()})
+        sat = np.zeros((n, nq), bool) if self.saturated is None else self.saturated
+        sat = np.array(sat, dtype=bool)
+        if sat.shape != (n, nq):
+            raise BadShape("saturated", sat.shape, f"({n}, {nq})")
+        set_(self, "saturated", sat)
+
+    @staticmethod
+    def _base_array(base, n: int) -> np.ndarray | None:
+        if base is None:
+            return None
+        if isinstance(base, BaseMotion):
+            return np.tile(base.as_vector(), (n, 1))
+        arr = _matrix("base", base, n, BASE_COLUMNS).copy()
+        norms = np.linalg.norm(arr[:, :4], axis=1)
+        bad = np.abs(norms - 1.0) > 1e-3
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise BadSample(k, "base", arr[k, :4], "quaternion (x, y, z, w) not unit")
+        arr[:, :4] /= norms[:, None]
+        arr.flags.writeable = False
+        return arr
+
+    # ------------------------------------------------------------------ views
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+    @property
+    def nq(self) -> int:
+        """Number of joints."""
+        return self.q.shape[1]
+
+    @property
+    def duration(self) -> float:
+        """Time from first to last sample [s]."""
+        return float(self.t[-1] - self.t[0]) if len(self) else 0.0
+
+    def velocity(self, k: int) -> np.ndarray | None:
+        """Joint velocities of sample k [rad/s], or None (zero)."""
+        return None if self.v is None else self.v[k]
+
+    def acceleration(self, k: int) -> np.ndarray | None:
+        """Joint accelerations of sample k [rad/s²], or None (zero)."""
+        return None if self.a is None else self.a[k]
+
+    def base_motion(self, k: int) -> BaseMotion:
+        """The UAV's motion at sample k."""
+        if self.base is None:
+            return BaseMotion.hover()
+        return BaseMotion.from_vector(self.base[k])
+
+    def base_vectors(self) -> np.ndarray:
+        """(N, 13) base motion rows, hover filled in when there is none."""
+        if self.base is None:
+            return np.tile(_HOVER, (len(self), 1))
+        return np.asarray(self.base)
+
+    def select(self, index) -> Recording:
+        """The samples at ``index`` (a slice, mask or index array), as a Recording."""
+        pick = np.arange(len(self))[index]
+        return Recording(
+            t=self.t[pick],
+            q=self.q[pick],
+            tau=self.tau[pick],
+            v=None if self.v is None else self.v[pick],
+            a=None if self.a is None else self.a[pick],
+            base=None if self.base is None else self.base[pick],
+            truth=None if self.truth is None else {k: v[pick] for k, v in self.truth.items()},
+            raw={k: v[pick] for k, v in self.raw.items() if len(v) == len(self)},
+            saturated=self.saturated[pick],
+        )
+
+    def between(self, start: float, stop: float) -> Recording:
+        """Samples with ``start ≤ t < stop`` [s]."""
+        return self.select((self.t >= start) & (self.t < stop))
+
+    # --------------------------------------------------------------- raw data
+    @classmethod
+    def from_raw(
+        cls,
+        t,
+        servos: Sequence[ServoSpec],
+        position_ticks,
+        load=None,
+        *,
+        load_register=None,
+        voltage=12.0,
+        on_bad: str = "raise",
+        **kwargs,
+    ) -> Recording:
+        """Decode raw Dynamixel readings through :mod:`dynamics.servo`.
+
+        Args:
+            t: Sample times (N,) [s].
+            servos: The servo model of each joint, e.g. ``[MX28, AX18A]``.
+            position_ticks: Present Position (N, nq) [ticks].
+            load: ROS ``MotorState.load`` (N, nq): signed fraction of stall
+                torque, as the ``dynamixel_motor`` driver publishes it.
+            load_register: Or the raw Present Load register (N, nq), 0–2047.
+            voltage: Supply voltage [V] (scalar or (N,)), for the stall torque.
+            on_bad: ``"raise"``: the first bad sample raises
+                :class:`BadSample` naming its index and field; ``"drop"``:
+                bad samples are left out and listed in ``raw["dropped"]``
+                (index, field, reason) so nothing is silently lost.
+            **kwargs: ``v``, ``a``, ``base``, ``truth`` as for the constructor.
+
+        A load at the register's limit (±1023/1024) is kept, and marked in
+        ``saturated``: the torque is at least that, not that.
+        """
+        if (load is None) == (load_register is None):
+            raise ValueError("give exactly one of load and load_register")
+        if on_bad not in ("raise", "drop"):
+            raise ValueError(f"on_bad must be 'raise' or 'drop', got {on_bad!r}")
+        t = np.asarray(t, dtype=float).reshape(-1)
+        n = t.shape[0]
+        ticks = np.asarray(position_ticks, dtype=float)
+        loads = np.asarray(load if load is not None else load_register, dtype=float)
+        field_name = "load" if load is not None else "load_register"
+        for name, arr in (("position_ticks", ticks), (field_name, loads)):
+            if arr.shape != (n, len(servos)):
+                raise BadShape(name, arr.shape, f"({n}, {len(servos)})")
+        volts = np.broadcast_to(np.asarray(voltage, dtype=float), (n,))
+        q = np.full((n, len(servos)), np.nan)
+        tau = np.full((n, len(servos)), np.nan)
+        fraction = np.full((n, len(servos)), np.nan)
+        dropped = []
+        for k in range(n):
+            for j, servo in enumerate(servos):
+                try:
+                    q[k, j] = servo.ticks_to_rad(ticks[k, j])
+                except DynamicsError as exc:
+                    dropped.append((k, f"position_ticks[{j}]", str(exc)))
+                    continue
+                try:
+                    if load is not None:
+                        fraction[k, j] = servo.ros_load_to_fraction(loads[k, j])
+                    else:
+                        fraction[k, j] = servo.load_register_to_fraction(loads[k, j])
+                    tau[k, j] = servo.fraction_to_torque(fraction[k, j], volts[k])
+                except DynamicsError as exc:
+                    dropped.append((k, f"{field_name}[{j}]", str(exc)))
+        if not np.isfinite(t).all():
+            k = int(np.flatnonzero(~np.isfinite(t))[0])
+            dropped.append((k, "t", "NaN or inf"))
+        if dropped and on_bad == "raise":
+            k, name, reason = dropped[0]
+            raise BadSample(k, name, None, reason)
+        keep = np.ones(n, dtype=bool)
+        for k, _, _ in dropped:
+            keep[k] = False
+        # time must increase over the kept samples: drop what goes backwards
+        last = -np.inf
+        for k in np.flatnonzero(keep):
+            if t[k] <= last:
+                if on_bad == "raise":
+                    raise BadSample(k, "t", t[k], f"not after the previous {last!r} s")
+                keep[k] = False
+                dropped.append((int(k), "t", f"not after the previous {last!r} s"))
+            else:
+                last = t[k]
+        limit = 1023 / 1024
+        raw = {
+            "position_ticks": ticks[keep],
+            field_name: loads[keep],
+            "load_fraction": fraction[keep],
+            "dropped": np.array(sorted(dropped), dtype=object).reshape(-1, 3),
+        }
+        for key in ("v", "a", "truth"):
+            if kwargs.get(key) is not None:
+                value = kwargs[key]
+                kwargs[key] = (
+                    {k2: np.asarray(v2)[keep] for k2, v2 in value.items()}
+                    if key == "truth"
+                    else np.asarray(value)[keep]
+                )
+        base = kwargs.get("base")
+        if base is not None and not isinstance(base, BaseMotion):
+            kwargs["base"] = np.asarray(base)[keep]
+        return cls(
+            t=t[keep],
+            q=q[keep],
+            tau=tau[keep],
+            raw=raw,
+            saturated=np.abs(fraction[keep]) >= limit,
+            **kwargs,
+        )
+
+    # ------------------------------------------------------------ save / load
+    def save(self, path: str | Path) -> None:
+        """Write to a ``.npz`` file: one array per field (``truth_<key>``, ``raw_<key>``)."""
+        arrays = {"t": self.t, "q": self.q, "tau": self.tau, "saturated": self.saturated}
+        for name in ("v", "a", "base"):
+            if getattr(self, name) is not None:
+                arrays[name] = getattr(self, name)
+        for key, value in (self.truth or {}).items():
+            arrays[f"truth_{key}"] = value
+        for key, value in self.raw.items():
+            if value.dtype != object:
+                arrays[f"raw_{key}"] = value
+        np.savez_compressed(path, format=np.array("skyscale-recording-1"), **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Recording:
+        """Read a file written by :meth:`save`."""
+        with np.load(path, allow_pickle=False) as data:
+            if "format" not in data or str(data["format"]) != "skyscale-recording-1":
+                raise BadShape("format", (), "a skyscale recording (.npz from save)")
+            fields = {k: data[k] for k in data.files}
+        truth = {k[6:]: v for k, v in fields.items() if k.startswith("truth_")}
+        raw = {k[4:]: v for k, v in fields.items() if k.startswith("raw_")}
+        return cls(
+            t=fields["t"],
+            q=fields["q"],
+            tau=fields["tau"],
+            v=fields.get("v"),
+            a=fields.get("a"),
+            base=fields.get("base"),
+            truth=truth or None,
+            raw=raw,
+            saturated=fields["saturated"],
+        )
