@@ -1,1 +1,26 @@
-"""skyscale's estimators of payload mass and centre of mass."""
+"""skyscale's estimators of payload mass and centre of mass.
+
+>>> from estimator import BatchEstimator, Recording
+>>> estimate = BatchEstimator(arm).fit(recording)      # doctest: +SKIP
+"""
+
+from .batch_estimator import BatchEstimator
+from .calibration import CalibrationResult, calibrate
+from .cramer_rao import cramer_rao_bound
+from .exceptions import BadSample, BadShape, EstimatorError, NotEnoughData
+from .payload_estimate import PARAMETERS, PayloadEstimate
+from .recording import Recording
+
+__all__ = [
+    "PARAMETERS",
+    "BadSample",
+    "BadShape",
+    "BatchEstimator",
+    "CalibrationResult",
+    "EstimatorError",
+    "NotEnoughData",
+    "PayloadEstimate",
+    "Recording",
+    "calibrate",
+    "cramer_rao_bound",
+]

@@ -171,7 +171,9 @@ class Recording:
             v=None if self.v is None else self.v[pick],
             a=None if self.a is None else self.a[pick],
             base=None if self.base is None else self.base[pick],
-            truth=None if self.truth is None else {k: v[pick] for k, v in self.truth.items()},
+            truth=None
+            if self.truth is None
+            else {k: v[pick] for k, v in self.truth.items()},
             raw={k: v[pick] for k, v in self.raw.items() if len(v) == len(self)},
             saturated=self.saturated[pick],
         )
@@ -293,8 +295,16 @@ class Recording:
 
     # ------------------------------------------------------------ save / load
     def save(self, path: str | Path) -> None:
-        """Write to a ``.npz`` file: one array per field (``truth_<key>``, ``raw_<key>``)."""
-        arrays = {"t": self.t, "q": self.q, "tau": self.tau, "saturated": self.saturated}
+        """Write to ``.npz``, one array per field (``truth_<key>``, ``raw_<key>``).
+
+        Object arrays (the ``dropped`` report) are not written.
+        """
+        arrays = {
+            "t": self.t,
+            "q": self.q,
+            "tau": self.tau,
+            "saturated": self.saturated,
+        }
         for name in ("v", "a", "base"):
             if getattr(self, name) is not None:
                 arrays[name] = getattr(self, name)

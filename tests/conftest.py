@@ -11,7 +11,6 @@ import yourdfpy
 
 from dynamics import ArmModel, BaseMotion, Payload, example_robot_data_urdf, urdf_path
 
-
 DATA = Path(__file__).parent / "data"
 
 

@@ -1,0 +1,306 @@
+"""Fit payload mass and centre of mass to a whole recording: :class:`BatchEstimator`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from dynamics import ArmModel
+from dynamics.servo import ServoCalibration
+
+from .exceptions import NotEnoughData
+from .payload_estimate import PayloadEstimate
+from .payload_model import (
+    calibration_list,
+    identifiable_mask,
+    parameter_jacobian,
+    point_mass_parameters,
+    regression_data,
+)
+from .recording import Recording
+
+_IPOPT = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "print_time": False,
+    "ipopt.tol": 1e-14,
+    "ipopt.acceptable_tol": 1e-10,
+    "ipopt.max_iter": 200,
+}
+
+
+class BatchEstimator:
+    """Least-squares (or Huber) fit of θ = (m, c) with CasADi and IPOPT.
+
+    Minimises Σ_k ρ(r_k) with r_k = W^½ (cal(τ_reading,k) − τ_arm,k − Y_k π(θ)),
+    m ≥ 0 and c inside a box. Because the residual is linear in π, the sum
+    of squares is aggregated into a 10×10 quadratic form first: the NLP has 4
+    variables (plus 2 per joint with ``fit_calibration``) whatever the number
+    of samples. The Huber loss is handled by iteratively reweighting it.
+
+    Args:
+        arm: The arm model.
+        calibration: Joint name → ServoCalibration (or a CalibrationResult);
+            missing joints are uncalibrated.
+        noise_std: Torque noise per joint [N·m] (scalar or (nq,)); ``None``
+            estimates it from the residuals. A calibration's friction band
+            adds ``friction²/3`` (a uniform bounded bias) to each variance.
+        com_bounds: ((lo, hi) × 3) box for c in the tool frame [m]; the
+            default is a 15 cm reach around the grasp point.
+        max_mass: Upper bound on m [kg].
+        loss: ``"l2"`` or ``"huber"``.
+        huber_delta: Huber threshold in noise standard deviations.
+        fit_calibration: Also fit each joint's gain and offset (the direction
+            of the given calibration is kept).
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        calibration: Mapping[str, ServoCalibration] | None = None,
+        *,
+        noise_std: float | Sequence[float] | None = None,
+        com_bounds: Sequence[Sequence[float]] = ((-0.15, 0.15),) * 3,
+        max_mass: float = 5.0,
+        loss: str = "l2",
+        huber_delta: float = 1.345,
+        fit_calibration: bool = False,
+    ) -> None:
+        if loss not in ("l2", "huber"):
+            raise ValueError(f"loss must be 'l2' or 'huber', got {loss!r}")
+        bounds = np.asarray(com_bounds, dtype=float)
+        if bounds.shape != (3, 2) or not (bounds[:, 0] < bounds[:, 1]).all():
+            raise ValueError(
+                f"com_bounds must be 3 (lo < hi) pairs, got {com_bounds!r}"
+            )
+        if not max_mass > 0:
+            raise ValueError(f"max_mass must be > 0, got {max_mass!r}")
+        self.arm = arm
+        self.calibrations = calibration_list(arm, calibration)
+        self.noise_std = (
+            None
+            if noise_std is None
+            else np.broadcast_to(np.asarray(noise_std, dtype=float), (arm.nq,)).copy()
+        )
+        if self.noise_std is not None and not (self.noise_std > 0).all():
+            raise ValueError(f"noise_std must be > 0, got {noise_std!r}")
+        self.com_bounds = bounds
+        self.max_mass = float(max_mass)
+        self.loss = loss
+        self.huber_delta = float(huber_delta)
+        self.fit_calibration = bool(fit_calibration)
+        self._solver = None
+
+    # --------------------------------------------------------------- solver
+    def _build_solver(self):
+        nq = self.arm.nq
+        n_cal = 2 * nq if self.fit_calibration else 0
+        x = ca.SX.sym("x", 4 + n_cal)
+        nz = 10 + n_cal
+        hess = ca.SX.sym("H", nz, nz)
+        grad = ca.SX.sym("g", nz)
+        reg = ca.SX.sym("reg", 4)
+        z = ca.vertcat(point_mass_parameters(x[:4], ca), x[4:])
+        objective = (
+            0.5 * ca.dot(z, hess @ z)
+            - ca.dot(grad, z)
+            + 0.5 * ca.dot(reg * x[:4], x[:4])
+        )
+        params = ca.vertcat(ca.vec(hess), grad, reg)
+        nlp = {"x": x, "f": objective, "p": params}
+        return ca.nlpsol("skyscale_batch_fit", "ipopt", nlp, _IPOPT)
+
+    def _bounds(self):
+        lo = [0.0, *self.com_bounds[:, 0]]
+        hi = [self.max_mass, *self.com_bounds[:, 1]]
+        if self.fit_calibration:
+            lo += [0.05] * self.arm.nq + [-5.0] * self.arm.nq
+            hi += [20.0] * self.arm.nq + [5.0] * self.arm.nq
+        return np.array(lo), np.array(hi)
+
+    # ------------------------------------------------------------------ fit
+    def fit(self, recording: Recording) -> PayloadEstimate:
+        """Estimate the payload from every usable sample of ``recording``.
+
+        Saturated samples (a load at ±100 %: the torque is only bounded) are
+        left out and counted in ``n_rejected``.
+
+        Raises:
+            BadShape: The recording has another number of joints.
+            NotEnoughData: Fewer usable samples than parameters to fit.
+        """
+        usable = ~recording.saturated.any(axis=1)
+        n_params = 4 + (2 * self.arm.nq if self.fit_calibration else 0)
+        needed = max(2, -(-n_params // self.arm.nq))
+        if usable.sum() < needed:
+            raise NotEnoughData(
+                needed, int(usable.sum()), f"{int((~usable).sum())} saturated samples"
+            )
+        data = regression_data(self.arm, recording.select(usable))
+        friction = np.array([cal.friction for cal in self.calibrations])
+        reading_cal = data.calibrated(self.calibrations)
+        if self.fit_calibration:
+            # residual = Y π + g∘(dir·reading) + o − ... : stack z = (π, −g, −o)
+            direction = np.array([cal.direction for cal in self.calibrations])
+            signed = data.reading * direction
+            eye = np.broadcast_to(
+                np.eye(self.arm.nq), (len(signed), self.arm.nq, self.arm.nq)
+            )
+            design = np.concatenate(
+                [data.regressor, -signed[:, :, None] * eye, -eye], axis=2
+            )
+            target = -data.arm_torque
+        else:
+            design, target = data.regressor, reading_cal - data.arm_torque
+
+        # unknown noise: start from equal weights, then learn it from residuals
+        variance = np.ones(self.arm.nq) if self.noise_std is None else self.noise_std**2
+        weights = np.ones_like(target)
+        theta = self._initial_guess(data, reading_cal)
+        for _ in range(3 if self.noise_std is None else 1):
+            x, residual = self._solve(
+                design, target, weights, variance, friction, theta
+            )
+            theta = x
+            if self.noise_std is None:
+                variance = np.maximum(
+                    np.mean(residual**2, axis=0) - friction**2 / 3,
+                    1e-12 * (1 + np.mean(target**2)),
+                )
+        if self.loss == "huber":
+            for _ in range(10):
+                if self.noise_std is None:
+                    # the outliers inflate the residuals' RMS: take a robust
+                    # scale (the median absolute deviation) instead
+                    mad = 1.4826 * np.median(np.abs(residual), axis=0)
+                    variance = np.maximum(mad**2 - friction**2 / 3, 1e-24)
+                sigma = np.sqrt(variance + friction**2 / 3)
+                scaled = np.abs(residual) / sigma
+                weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
+                x, residual = self._solve(
+                    design, target, weights, variance, friction, x
+                )
+        return self._estimate(
+            x, data, design, residual, variance, friction, weights, recording, usable
+        )
+
+    def _initial_guess(self, data, reading_cal) -> np.ndarray:
+        y = (reading_cal - data.arm_torque).reshape(-1)
+        first = data.regressor[:, :, :4].reshape(-1, 4)
+        pi4, *_ = np.linalg.lstsq(first, y, rcond=None)
+        mass = float(np.clip(pi4[0], 1e-3, self.max_mass))
+        com = np.clip(pi4[1:] / mass, self.com_bounds[:, 0], self.com_bounds[:, 1])
+        guess = [mass, *com]
+        if self.fit_calibration:
+            guess += [cal.gain for cal in self.calibrations]
+            guess += [cal.offset for cal in self.calibrations]
+        return np.array(guess)
+
+    def _solve(self, design, target, weights, variance, friction, start):
+        w = weights / (variance + friction**2 / 3)  # (N, nq)
+        weighted = design * w[:, :, None]
+        hess = np.einsum("kji,kjl->il", weighted, design)
+        grad = np.einsum("kji,kj->i", weighted, target)
+        # IPOPT's tolerances are absolute: bring the objective to order one
+        scale = 1.0 / (np.abs(np.diag(hess)).max() + 1e-300)
+        hess, grad = hess * scale, grad * scale
+        # a vanishing pull towards zero makes the directions the data cannot
+        # see well-defined without moving the ones it can
+        reg = np.full(4, 1e-12 * np.abs(np.diag(hess)).max())
+        if self._solver is None:
+            self._solver = self._build_solver()
+        lo, hi = self._bounds()
+        sol = self._solver(
+            x0=np.clip(start, lo, hi),
+            lbx=lo,
+            ubx=hi,
+            p=np.concatenate([hess.reshape(-1, order="F"), grad, reg]),
+        )
+        x = np.asarray(sol["x"]).ravel()
+        self._status = self._solver.stats()["return_status"]
+        x = self._polish(x, design, target, w, lo, hi)
+        z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
+        residual = target - design @ z
+        return x, residual
+
+    def _polish(self, x, design, target, w, lo, hi, steps: int = 3):
+        """Gauss–Newton steps on the variables off their bounds.
+
+        IPOPT stops at its tolerance; a few exact steps on the (tiny) problem
+        take the free variables to the optimum to round-off.
+        """
+        root_w = np.sqrt(w)
+        for _ in range(steps):
+            free = (x > lo + 1e-9) & (x < hi - 1e-9)
+            if not free.any():
+                break
+            z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
+            jac = np.zeros((len(z), len(x)))
+            jac[:10, :4] = parameter_jacobian(x[:4])
+            jac[10:, 4:] = np.eye(len(x) - 4)
+            sens = (design @ jac) * root_w[:, :, None]
+            resid = (target - design @ z) * root_w
+            step, *_ = np.linalg.lstsq(
+                sens[:, :, free].reshape(-1, int(free.sum())),
+                resid.reshape(-1),
+                rcond=1e-10,
+            )
+            x = x.copy()
+            x[free] = np.clip(x[free] + step, lo[free], hi[free])
+        return x
+
+    def _estimate(
+        self, x, data, design, residual, variance, friction, weights, recording, usable
+    ):
+        nq = self.arm.nq
+        theta = x[:4]
+        sens = data.sensitivity(theta)  # (N, nq, 4)
+        if self.fit_calibration:
+            direction = np.array([cal.direction for cal in self.calibrations])
+            eye = np.broadcast_to(np.eye(nq), (len(sens), nq, nq))
+            signed = data.reading * direction
+            sens = np.concatenate([sens, -signed[:, :, None] * eye, -eye], axis=2)
+        sigma = np.sqrt(variance + friction**2 / 3)
+        whitened = (sens / sigma[None, :, None]).reshape(-1, sens.shape[2])
+        mask_all, rank = identifiable_mask(whitened)
+        mask = mask_all[:4]
+        if theta[0] <= 0.0:
+            mask[1:] = False  # no mass, no centre of mass
+        info = whitened.T @ whitened
+        cov = np.full_like(info, np.nan)
+        keep = np.flatnonzero(mask_all if theta[0] > 0 else np.r_[mask, mask_all[4:]])
+        if keep.size:
+            sub = info[np.ix_(keep, keep)]
+            scale = np.sqrt(np.diag(sub))
+            cov[np.ix_(keep, keep)] = np.linalg.pinv(
+                sub / np.outer(scale, scale)
+            ) / np.outer(scale, scale)
+            cond = float(np.linalg.cond(sub / np.outer(scale, scale)))
+        else:
+            cond = float("inf")
+        status = getattr(self, "_status", "")
+        converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        extras = {
+            "solver_status": status,
+            "rank": rank,
+            "noise_std": np.sqrt(variance),
+            "dropped_saturated": int((~usable).sum()),
+        }
+        if self.fit_calibration:
+            extras["gain"] = x[4 : 4 + nq]
+            extras["offset"] = x[4 + nq :]
+            extras["calibration_covariance"] = cov[4:, 4:]
+        return PayloadEstimate.from_parameters(
+            theta,
+            cov[:4, :4],
+            mask,
+            valid=bool(mask[0] and converged),
+            settled=bool(converged),
+            residual_rms=float(np.sqrt(np.mean(residual**2))),
+            condition_number=cond,
+            n_samples=int(usable.sum()),
+            n_rejected=int((~usable).sum()),
+            extras=extras,
+        )

@@ -1,0 +1,136 @@
+"""The measurement model every batch estimator shares.
+
+For each sample k, the calibrated servo torque minus the arm's own torque is
+the payload's torque, linear in the payload's dynamic parameters π::
+
+    y_k = cal(τ_reading,k) − τ_arm(q_k, v_k, a_k, base_k) = Y_k · π + noise
+
+The payload is modelled as a point mass m at c (tool frame), so π is a
+function of θ = (m, cx, cy, cz): ``π(θ) = [m, m c, m (|c|² 1 − c cᵀ)]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from dynamics import ArmModel
+from dynamics.servo import ServoCalibration
+
+from .exceptions import BadShape
+from .recording import Recording
+
+#: Pinocchio's order of the inertia entries in π, as (row, column).
+_INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
+
+
+def point_mass_parameters(theta, module=np):
+    """π (10,) of a point mass; ``module`` is numpy or casadi (symbolic θ)."""
+    m, c = theta[0], [theta[1], theta[2], theta[3]]
+    sq = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+    inertia = [m * ((sq if i == j else 0.0) - c[i] * c[j]) for i, j in _INERTIA_ENTRIES]
+    entries = [m, m * c[0], m * c[1], m * c[2], *inertia]
+    return ca.vertcat(*entries) if module is ca else np.array(entries, dtype=float)
+
+
+_THETA = ca.SX.sym("theta", 4)
+_PI_JACOBIAN = ca.Function(
+    "pi_jacobian", [_THETA], [ca.jacobian(point_mass_parameters(_THETA, ca), _THETA)]
+)
+
+
+def parameter_jacobian(theta) -> np.ndarray:
+    """∂π/∂θ (10, 4) at θ = (m [kg], c [m])."""
+    return np.asarray(_PI_JACOBIAN(np.asarray(theta, dtype=float)))
+
+
+def calibration_list(
+    arm: ArmModel, calibration: Mapping[str, ServoCalibration] | None
+) -> list[ServoCalibration]:
+    """One calibration per joint of ``arm`` (identity where none is given).
+
+    ``calibration`` may be a mapping joint → ServoCalibration or anything with
+    such a mapping as ``.calibrations`` (a :class:`CalibrationResult`).
+    """
+    mapping = getattr(calibration, "calibrations", calibration) or {}
+    unknown = set(mapping) - set(arm.joint_names)
+    if unknown:
+        raise KeyError(f"calibration for unknown joints {sorted(unknown)}")
+    return [mapping.get(name, ServoCalibration()) for name in arm.joint_names]
+
+
+@dataclass(frozen=True)
+class RegressionData:
+    """Per-sample pieces of the measurement model, stacked.
+
+    Attributes:
+        regressor: Y_k (N, nq, 10) [see ``ArmModel.payload_regressor``].
+        arm_torque: τ_arm (N, nq) [N·m], the arm without payload.
+        reading: The recording's torques (N, nq) [N·m], uncalibrated.
+    """
+
+    regressor: np.ndarray
+    arm_torque: np.ndarray
+    reading: np.ndarray
+
+    def calibrated(self, calibrations: list[ServoCalibration]) -> np.ndarray:
+        """Calibrated joint torques (N, nq) [N·m]."""
+        return np.column_stack(
+            [cal.apply(self.reading[:, j]) for j, cal in enumerate(calibrations)]
+        )
+
+    def payload_torque(self, calibrations: list[ServoCalibration]) -> np.ndarray:
+        """y_k = calibrated torque − arm torque (N, nq) [N·m]."""
+        return self.calibrated(calibrations) - self.arm_torque
+
+    def sensitivity(self, theta) -> np.ndarray:
+        """∂(Y_k π(θ))/∂θ stacked: (N, nq, 4)."""
+        return self.regressor @ parameter_jacobian(theta)
+
+
+def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
+    """Evaluate the arm model at every sample of ``recording``."""
+    if recording.nq != arm.nq:
+        raise BadShape("q", recording.q.shape, f"(N, {arm.nq}) for {arm!r}")
+    n = len(recording)
+    regressor = np.empty((n, arm.nq, 10))
+    arm_torque = np.empty((n, arm.nq))
+    for k in range(n):
+        args = (
+            recording.q[k],
+            recording.velocity(k),
+            recording.acceleration(k),
+            recording.base_motion(k),
+        )
+        regressor[k] = arm.payload_regressor(*args)
+        arm_torque[k] = arm.joint_torques(*args)
+    return RegressionData(regressor, arm_torque, np.asarray(recording.tau))
+
+
+def identifiable_mask(
+    jacobian: np.ndarray, rtol: float = 1e-7
+) -> tuple[np.ndarray, int]:
+    """Which parameters the stacked sensitivity ``jacobian`` (rows, p) determines.
+
+    Columns are scaled to unit norm (parameters have different units), then a
+    parameter is identifiable when its axis has no component along the null
+    space (singular values below ``rtol`` × the largest). Returns the mask and
+    the numerical rank.
+    """
+    norms = np.linalg.norm(jacobian, axis=0)
+    # columns at round-off level (sin 90° is not exactly 1) are no signal
+    live = norms > 1e-10 * max(norms.max(), 1e-300)
+    mask = np.zeros(jacobian.shape[1], dtype=bool)
+    if not live.any():
+        return mask, 0
+    scaled = jacobian[:, live] / norms[live]
+    _, sing, vt = np.linalg.svd(scaled, full_matrices=True)
+    sing = np.concatenate([sing, np.zeros(vt.shape[0] - sing.shape[0])])
+    null = vt[sing <= rtol * sing[0]]
+    rank = int((sing > rtol * sing[0]).sum())
+    leak = np.linalg.norm(null, axis=0) if null.size else np.zeros(scaled.shape[1])
+    mask[np.flatnonzero(live)] = leak < 1e-6
+    return mask, rank

@@ -1,0 +1,110 @@
+"""calibrate(): the paper's correction factors, an offset and a friction band."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from estimator_data import static_recording
+
+from dynamics import ArmModel, Payload, ServoCalibration
+from estimator import (
+    BatchEstimator,
+    CalibrationResult,
+    NotEnoughData,
+    Recording,
+    calibrate,
+)
+
+# what the servos do to the true torque: the paper's factors 2.4 and 1.65,
+# an offset, a Coulomb band, and a reading that counts the other way
+TRUE = [
+    ServoCalibration(gain=2.4, offset=0.03, friction=0.02, direction=-1),
+    ServoCalibration(gain=1.65, offset=-0.01, friction=0.01, direction=-1),
+]
+POSES = [(0, 90), (45, 45), (90, 0), (30, 60), (60, -20)]
+MASSES = [0.0, 0.138, 0.273, 0.360]
+
+
+@pytest.fixture(scope="module")
+def arm() -> ArmModel:
+    return ArmModel.from_urdf()
+
+
+def _servo_run(arm, mass, rng, poses=POSES, samples=100, noise=1e-4) -> Recording:
+    clean = static_recording(arm, poses, Payload(mass), samples_per_pose=samples)
+    band = np.array([cal.friction for cal in TRUE])
+    stuck = (
+        rng.uniform(-1.0, 1.0, size=clean.tau.shape) * band
+    )  # where friction holds it
+    reading = np.column_stack(
+        [TRUE[j].invert(clean.tau[:, j] - stuck[:, j]) for j in range(arm.nq)]
+    )
+    reading += rng.normal(scale=noise, size=reading.shape)
+    return Recording(clean.t, clean.q, reading, truth=clean.truth)
+
+
+@pytest.fixture(scope="module")
+def result(arm) -> CalibrationResult:
+    rng = np.random.default_rng(6)
+    return calibrate(arm, [_servo_run(arm, m, rng) for m in MASSES])
+
+
+def test_gain_offset_direction_and_friction_are_recovered(arm, result):
+    # 2000 samples per joint, the band's spread σ = F/√3: the gain's standard
+    # error is ~0.1 %, the offset's ~0.2 mN·m; tolerances are ~5 of those
+    for name, true in zip(arm.joint_names, TRUE, strict=True):
+        fit = result.calibrations[name]
+        assert fit.direction == true.direction
+        assert fit.gain == pytest.approx(true.gain, rel=0.01)
+        assert fit.offset == pytest.approx(true.offset, abs=0.002)
+        # the 99th percentile of a uniform band is 0.99 of its half-width
+        assert fit.friction == pytest.approx(true.friction, rel=0.05)
+
+
+def test_cross_validation_error_is_about_the_friction_spread(result):
+    assert result.n_poses == len(POSES)
+    # what is left at an unseen pose is the stuck friction, uniform in ±F:
+    # its RMS is F/√3
+    spread = np.array([cal.friction for cal in TRUE]) / np.sqrt(3)
+    np.testing.assert_allclose(result.cv_rms, spread, rtol=0.15)
+    assert (result.cv_rms >= result.residual_rms * 0.99).all()
+
+
+def test_estimators_accept_the_result_and_its_file(arm, result, tmp_path):
+    rng = np.random.default_rng(7)
+    run = _servo_run(arm, 0.2, rng, poses=[(45, 45), (30, 20), (60, 10)], samples=50)
+    direct = BatchEstimator(arm, result).fit(run)
+    result.save(tmp_path / "cal.json")
+    from_file = BatchEstimator(arm, CalibrationResult.load(tmp_path / "cal.json")).fit(
+        run
+    )
+    assert direct.mass == pytest.approx(from_file.mass, rel=1e-12)
+    # friction is a bias up to ±F: the estimate is good to a few per cent
+    assert direct.mass == pytest.approx(0.2, rel=0.05)
+    uncalibrated = BatchEstimator(arm).fit(run)
+    assert not abs(uncalibrated.mass - 0.2) < 0.05  # the paper's problem
+
+
+def test_per_sample_masses_and_payload_objects(arm):
+    rng = np.random.default_rng(8)
+    runs = [_servo_run(arm, m, rng, samples=20) for m in (0.0, 0.273)]
+    by_truth = calibrate(arm, runs)
+    by_value = calibrate(arm, runs, payloads=[0.0, Payload(0.273)])
+    by_array = calibrate(arm, runs, payloads=[np.zeros(len(runs[0])), 0.273])
+    for other in (by_value, by_array):
+        for name in arm.joint_names:
+            assert other.calibrations[name] == by_truth.calibrations[name]
+
+
+def test_bad_calibration_input(arm):
+    rng = np.random.default_rng(9)
+    run = _servo_run(arm, 0.1, rng, samples=5)
+    with pytest.raises(NotEnoughData):
+        calibrate(arm, [])
+    with pytest.raises(ValueError, match="2 payloads for 1"):
+        calibrate(arm, [run], payloads=[0.1, 0.2])
+    with pytest.raises(ValueError, match="≥ 0"):
+        calibrate(arm, [run], payloads=[-0.1])
+    no_truth = Recording(run.t, run.q, run.tau)
+    with pytest.raises(ValueError, match="truth"):
+        calibrate(arm, [no_truth])
