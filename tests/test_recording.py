@@ -1,0 +1,146 @@
+"""Recording: construction, raw decoding, slicing, files, and bad samples."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dynamics import AX18A, MX28, BaseMotion
+from estimator import BadSample, BadShape, Recording
+
+SERVOS = [MX28, AX18A]
+
+
+def _raw(n=5):
+    t = np.arange(n) * 0.02
+    ticks = np.tile([2048 + 512, 512 + 155], (n, 1))  # POS(45, ~45)
+    load = np.tile([-0.1, -0.2], (n, 1))
+    return t, ticks, load
+
+
+def test_from_raw_decodes_through_the_servo_models():
+    t, ticks, load = _raw()
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load, voltage=12.0)
+    np.testing.assert_allclose(
+        rec.q[0], [MX28.ticks_to_rad(2560), AX18A.ticks_to_rad(667)]
+    )
+    np.testing.assert_allclose(rec.tau[0], [-0.1 * 2.5, -0.2 * 1.8])
+    np.testing.assert_array_equal(rec.raw["position_ticks"], ticks)
+    np.testing.assert_allclose(rec.raw["load_fraction"], load)
+    assert not rec.saturated.any()
+
+
+def test_from_raw_register_and_saturation():
+    t, ticks, _ = _raw(3)
+    register = np.array([[100, 1024 + 100], [1023, 0], [2047, 1024]])
+    rec = Recording.from_raw(t, SERVOS, ticks, load_register=register)
+    np.testing.assert_allclose(rec.tau[0], [100 / 1024 * 2.5, -100 / 1024 * 1.8])
+    np.testing.assert_array_equal(
+        rec.saturated, [[False, False], [True, False], [True, False]]
+    )
+
+
+@pytest.mark.parametrize(
+    "where,value,field",
+    [
+        ("ticks", 4096, "position_ticks[0]"),
+        ("ticks", -1, "position_ticks[0]"),
+        ("load", 1.5, "load[0]"),
+        ("load", np.nan, "load[0]"),
+    ],
+)
+def test_from_raw_bad_reading_raises_or_drops_with_a_report(where, value, field):
+    t, ticks, load = _raw()
+    (ticks if where == "ticks" else load)[2, 0] = value
+    with pytest.raises(BadSample) as err:
+        Recording.from_raw(t, SERVOS, ticks, load=load)
+    assert err.value.index == 2 and err.value.field == field
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load, on_bad="drop")
+    assert len(rec) == 4
+    np.testing.assert_array_equal(rec.t, t[[0, 1, 3, 4]])
+    ((index, name, reason),) = rec.raw["dropped"]
+    assert (index, name) == (2, field) and reason
+
+
+def test_from_raw_register_above_2047_is_reported():
+    t, ticks, _ = _raw(2)
+    with pytest.raises(BadSample, match="2048"):
+        Recording.from_raw(t, SERVOS, ticks, load_register=[[2048, 0], [0, 0]])
+
+
+@pytest.mark.parametrize(
+    "t", [[0.0, 0.02, 0.01, 0.03, 0.04], [0.0, 0.02, 0.02, 0.03, 0.04]]
+)
+def test_time_going_backwards_or_repeated(t):
+    _, ticks, load = _raw()
+    with pytest.raises(BadSample) as err:
+        Recording(t, np.zeros((5, 2)), np.zeros((5, 2)))
+    assert (err.value.index, err.value.field) == (2, "t")
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load, on_bad="drop")
+    assert len(rec) == 4 and (np.diff(rec.t) > 0).all()
+
+
+@pytest.mark.parametrize("field", ["q", "tau"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_sample_names_index_and_field(field, bad):
+    data = {"q": np.zeros((4, 2)), "tau": np.zeros((4, 2))}
+    data[field][3, 1] = bad
+    with pytest.raises(BadSample) as err:
+        Recording(np.arange(4.0), **data)
+    assert (err.value.index, err.value.field) == (3, field)
+
+
+def test_missing_joint_is_a_shape_error():
+    with pytest.raises(BadShape, match="tau"):
+        Recording(np.arange(4.0), np.zeros((4, 2)), np.zeros((4, 1)))
+    t, ticks, load = _raw()
+    with pytest.raises(BadShape, match="position_ticks"):
+        Recording.from_raw(t, SERVOS, ticks[:, :1], load=load)
+
+
+def test_base_motion_columns_and_constant_base():
+    base = BaseMotion.tilted(0.1, -0.2)
+    rec = Recording(np.arange(3.0), np.zeros((3, 2)), np.zeros((3, 2)), base=base)
+    assert rec.base_motion(2) == base
+    assert (
+        Recording(np.arange(3.0), np.zeros((3, 2)), np.zeros((3, 2))).base_motion(0)
+        == BaseMotion.hover()
+    )
+    rows = np.tile(base.as_vector(), (3, 1))
+    rows[1, 3] = 3.0  # quaternion far from unit
+    with pytest.raises(BadSample) as err:
+        Recording(np.arange(3.0), np.zeros((3, 2)), np.zeros((3, 2)), base=rows)
+    assert (err.value.index, err.value.field) == (1, "base")
+
+
+def test_slicing_by_time_keeps_every_column(tmp_path):
+    t, ticks, load = _raw(10)
+    rec = Recording.from_raw(
+        t,
+        SERVOS,
+        ticks,
+        load=load,
+        truth={"mass": np.linspace(0, 1, 10)},
+        base=BaseMotion.tilted(0.0, 0.1),
+    )
+    part = rec.between(0.04, 0.1)
+    np.testing.assert_allclose(part.t, [0.04, 0.06, 0.08])
+    np.testing.assert_allclose(part.truth["mass"], rec.truth["mass"][2:5])
+    np.testing.assert_array_equal(part.raw["position_ticks"], ticks[2:5])
+    assert part.base.shape == (3, 13)
+
+
+def test_save_and_load_round_trip(tmp_path):
+    t, ticks, load = _raw(6)
+    rec = Recording.from_raw(
+        t, SERVOS, ticks, load=load, truth={"mass": np.full(6, 0.2)}, v=np.ones((6, 2))
+    )
+    rec.save(tmp_path / "run.npz")
+    back = Recording.load(tmp_path / "run.npz")
+    for name in ("t", "q", "tau", "v", "saturated"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(rec, name))
+    np.testing.assert_array_equal(back.truth["mass"], rec.truth["mass"])
+    np.testing.assert_array_equal(back.raw["position_ticks"], ticks)
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(BadShape, match="format"):
+        Recording.load(tmp_path / "other.npz")
