@@ -8,6 +8,7 @@ from .batch_estimator import BatchEstimator
 from .calibration import CalibrationResult, calibrate
 from .cramer_rao import cramer_rao_bound
 from .exceptions import BadSample, BadShape, EstimatorError, NotEnoughData
+from .paper_estimator import PaperEstimator, PaperOutput, PaperRun
 from .payload_estimate import PARAMETERS, PayloadEstimate
 from .recording import Recording
 
@@ -19,6 +20,9 @@ __all__ = [
     "CalibrationResult",
     "EstimatorError",
     "NotEnoughData",
+    "PaperEstimator",
+    "PaperOutput",
+    "PaperRun",
     "PayloadEstimate",
     "Recording",
     "calibrate",

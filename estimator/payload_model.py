@@ -127,7 +127,8 @@ def identifiable_mask(
     if not live.any():
         return mask, 0
     scaled = jacobian[:, live] / norms[live]
-    _, sing, vt = np.linalg.svd(scaled, full_matrices=True)
+    # only V is needed: the full U of a long stack would be rows × rows
+    _, sing, vt = np.linalg.svd(scaled, full_matrices=scaled.shape[0] < scaled.shape[1])
     sing = np.concatenate([sing, np.zeros(vt.shape[0] - sing.shape[0])])
     null = vt[sing <= rtol * sing[0]]
     rank = int((sing > rtol * sing[0]).sum())
