@@ -265,12 +265,12 @@ class BatchEstimator:
         sigma = np.sqrt(variance + friction**2 / 3)
         whitened = (sens / sigma[None, :, None]).reshape(-1, sens.shape[2])
         mask_all, rank = identifiable_mask(whitened)
-        mask = mask_all[:4]
         if theta[0] <= 0.0:
-            mask[1:] = False  # no mass, no centre of mass
+            mask_all[1:4] = False  # no mass, no centre of mass
+        mask = mask_all[:4]
         info = whitened.T @ whitened
         cov = np.full_like(info, np.nan)
-        keep = np.flatnonzero(mask_all if theta[0] > 0 else np.r_[mask, mask_all[4:]])
+        keep = np.flatnonzero(mask_all)
         if keep.size:
             sub = info[np.ix_(keep, keep)]
             scale = np.sqrt(np.diag(sub))
