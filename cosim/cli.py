@@ -1,7 +1,9 @@
 """The ``skyscale`` command line.
 
 ``skyscale model`` summarises an arm and tabulates its static joint torques
-at the paper's poses, with and without a payload.
+at the paper's poses, with and without a payload; ``skyscale fit`` estimates
+the payload of a saved :class:`estimator.Recording`; ``skyscale calibrate``
+fits servo calibrations from recordings with known payloads.
 """
 
 from __future__ import annotations
@@ -13,6 +15,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from dynamics import ArmModel, DynamicsError, Payload
+from estimator import (
+    BatchEstimator,
+    CalibrationResult,
+    EstimatorError,
+    Recording,
+    calibrate,
+)
 
 #: The paper's experiment poses, POS(joint 1 [°], joint 2 [°]).
 PAPER_POSES = ((0.0, 90.0), (45.0, 45.0), (90.0, 0.0))
@@ -74,7 +83,7 @@ def model_report(
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
-    arm = ArmModel.from_urdf(args.urdf, mount_frame=args.mount, tool_frame=args.tool)
+    arm = _arm(args)
     if args.pose:
         poses = args.pose
     elif arm.nq == len(PAPER_POSES[0]):
@@ -92,6 +101,66 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def estimate_report(estimate) -> str:
+    """The text ``skyscale fit`` prints for a :class:`PayloadEstimate`."""
+    rows = [("mass [kg]", estimate.mass, estimate.mass_std)]
+    rows += [
+        (f"c{axis} [m, tool frame]", c, s)
+        for axis, c, s in zip("xyz", estimate.com, estimate.com_std, strict=True)
+    ]
+    lines = [f"{'':<22}{'estimate':>12}{'std':>12}"]
+    for name, value, std in rows:
+        if np.isnan(value):
+            lines.append(f"{name:<22}{'not identifiable':>24}")
+        else:
+            lines.append(f"{name:<22}{value:12.5f}{std:12.5f}")
+    lines.append(
+        f"valid {estimate.valid}, {estimate.n_samples} samples used, "
+        f"{estimate.n_rejected} rejected, residual RMS {estimate.residual_rms:.4g} N·m"
+    )
+    return "\n".join(lines)
+
+
+def _arm(args: argparse.Namespace) -> ArmModel:
+    return ArmModel.from_urdf(args.urdf, mount_frame=args.mount, tool_frame=args.tool)
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    arm = _arm(args)
+    calibration = (
+        None if args.calibration is None else CalibrationResult.load(args.calibration)
+    )
+    estimator = BatchEstimator(
+        arm, calibration, noise_std=args.noise_std, loss=args.loss
+    )
+    print(estimate_report(estimator.fit(Recording.load(args.recording))))
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    arm = _arm(args)
+    result = calibrate(arm, [Recording.load(path) for path in args.recordings])
+    result.save(args.out)
+    for name, cal in result.calibrations.items():
+        print(
+            f"{name:<12} gain {cal.gain:.4f}  direction {cal.direction:+d}  "
+            f"offset {cal.offset:+.4f} N·m  friction ±{cal.friction:.4f} N·m"
+        )
+    print(f"cross-validated RMS error per joint [N·m]: {np.round(result.cv_rms, 5)}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _add_arm_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--urdf", default=None, help="URDF file (default: the paper's arm)"
+    )
+    parser.add_argument("--mount", default="mount", help="mount link (default: mount)")
+    parser.add_argument(
+        "--tool", default="gripper", help="tool link (default: gripper)"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``skyscale`` command."""
     parser = argparse.ArgumentParser(
@@ -100,11 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     model = sub.add_parser("model", help="summarise an arm and its static torques")
-    model.add_argument(
-        "--urdf", default=None, help="URDF file (default: the paper's arm)"
-    )
-    model.add_argument("--mount", default="mount", help="mount link (default: mount)")
-    model.add_argument("--tool", default="gripper", help="tool link (default: gripper)")
+    _add_arm_options(model)
     model.add_argument(
         "--pose",
         type=_pose,
@@ -119,6 +184,27 @@ def build_parser() -> argparse.ArgumentParser:
         help="payload mass for the loaded columns [kg] (default: 0.273)",
     )
     model.set_defaults(run=_cmd_model)
+
+    fit = sub.add_parser("fit", help="estimate the payload of a saved recording")
+    fit.add_argument("recording", help="a .npz file written by Recording.save")
+    _add_arm_options(fit)
+    fit.add_argument(
+        "--calibration", help="servo calibration JSON (skyscale calibrate)"
+    )
+    fit.add_argument(
+        "--noise-std",
+        type=float,
+        default=None,
+        help="torque noise [N·m] (default: learnt from the residuals)",
+    )
+    fit.add_argument("--loss", choices=("l2", "huber"), default="l2")
+    fit.set_defaults(run=_cmd_fit)
+
+    cal = sub.add_parser("calibrate", help="fit servo calibrations from known payloads")
+    cal.add_argument("out", help="calibration JSON file to write")
+    cal.add_argument("recordings", nargs="+", help=".npz recordings with truth['mass']")
+    _add_arm_options(cal)
+    cal.set_defaults(run=_cmd_calibrate)
     return parser
 
 
@@ -127,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (DynamicsError, ValueError) as exc:
+    except (DynamicsError, EstimatorError, ValueError, OSError) as exc:
         print(f"skyscale: {exc}", file=sys.stderr)
         return 2
 

@@ -70,3 +70,36 @@ def test_console_script_runs():
         check=True,
     )
     assert "Static joint torques" in result.stdout
+
+
+def test_calibrate_then_fit_from_files(tmp_path, capsys):
+    from estimator_data import static_recording
+
+    arm = ArmModel.from_urdf()
+    poses = [(0, 90), (45, 45), (90, 0)]
+    for i, mass in enumerate((0.0, 0.273)):
+        static_recording(arm, poses, Payload(mass)).save(tmp_path / f"cal{i}.npz")
+    cal = tmp_path / "cal.json"
+    assert (
+        main(
+            [
+                "calibrate",
+                str(cal),
+                str(tmp_path / "cal0.npz"),
+                str(tmp_path / "cal1.npz"),
+            ]
+        )
+        == 0
+    )
+    assert "gain 1.0000" in capsys.readouterr().out  # the data were exact
+    static_recording(arm, [(45, 45), (30, 60)], Payload(0.2)).save(tmp_path / "run.npz")
+    assert main(["fit", str(tmp_path / "run.npz"), "--calibration", str(cal)]) == 0
+    out = capsys.readouterr().out
+    mass_row = next(line for line in out.splitlines() if line.startswith("mass"))
+    assert float(mass_row.split()[2]) == pytest.approx(0.2, rel=1e-6)
+    assert "cy [m, tool frame]" in out and "not identifiable" in out
+
+
+def test_fit_of_a_missing_file_exits_2(capsys, tmp_path):
+    assert main(["fit", str(tmp_path / "none.npz")]) == 2
+    assert "none.npz" in capsys.readouterr().err
