@@ -21,11 +21,7 @@ the first offending element (C order).
 from __future__ import annotations
 
 import itertools
-import json
-import math
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -35,9 +31,6 @@ from dynamics.exceptions import InvalidInput, ServoRangeError
 _LOAD_LIMIT = 1023 / 1024
 _LOAD_SIGN_BIT = 0x400
 _LOAD_MAGNITUDE_MASK = 0x3FF
-_FILE_FORMAT = "skyscale-servo-calibration"
-_FILE_VERSION = 1
-_REAL_TYPES = (int, float, np.integer, np.floating)
 
 
 def _to_array(value, argument: str) -> tuple[np.ndarray, bool]:
@@ -282,137 +275,3 @@ AX18A = ServoSpec(
 )
 
 SERVOS: dict[str, ServoSpec] = {"MX-28": MX28, "AX-18A": AX18A}
-
-
-def _real(name: str, value, *, positive: bool = False, non_negative: bool = False):
-    """Validate a finite real calibration field and return it as float."""
-    if isinstance(value, bool) or not isinstance(value, _REAL_TYPES):
-        raise InvalidInput(name, value, "must be a real number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise InvalidInput(name, value, "must be finite")
-    if positive and value <= 0:
-        raise InvalidInput(name, value, "must be > 0")
-    if non_negative and value < 0:
-        raise InvalidInput(name, value, "must be >= 0")
-    return value
-
-
-@dataclass(frozen=True)
-class ServoCalibration:
-    """Maps a servo's uncalibrated torque reading to the URDF joint torque.
-
-    Attributes:
-        gain: Correction factor [-] (the paper's 2.4 for the MX-28, 1.65 for
-            the AX-18A).
-        offset: Joint torque at a zero reading in [N·m].
-        friction: Half-width of the Coulomb friction band in [N·m]: with the
-            joint static, the true joint torque lies within ±friction of the
-            calibrated reading.
-        direction: +1 if the servo's sense matches the URDF joint axis, else -1.
-    """
-
-    gain: float = 1.0
-    offset: float = 0.0
-    friction: float = 0.0
-    direction: int = 1
-
-    def __post_init__(self) -> None:
-        # Normalised to plain floats/ints so to_dict() is always JSON-ready.
-        object.__setattr__(self, "gain", _real("gain", self.gain, positive=True))
-        object.__setattr__(self, "offset", _real("offset", self.offset))
-        friction = _real("friction", self.friction, non_negative=True)
-        object.__setattr__(self, "friction", friction)
-        if isinstance(self.direction, bool) or self.direction not in (1, -1):
-            raise InvalidInput("direction", self.direction, "must be +1 or -1")
-        object.__setattr__(self, "direction", int(self.direction))
-
-    def apply(self, torque_reading):
-        """Joint torque in [N·m] = direction·gain·reading + offset.
-
-        torque_reading: Uncalibrated torque in [N·m], servo sense.
-        """
-        arr, scalar = _finite(torque_reading, "torque_reading")
-        return _out(self.direction * self.gain * arr + self.offset, scalar)
-
-    def invert(self, joint_torque):
-        """Servo torque reading in [N·m] that :meth:`apply` maps to the input.
-
-        joint_torque: Joint torque in [N·m], URDF joint sense.
-        """
-        arr, scalar = _finite(joint_torque, "joint_torque")
-        return _out((arr - self.offset) / (self.direction * self.gain), scalar)
-
-    def to_dict(self) -> dict[str, float | int]:
-        """Return the fields as a JSON-ready dict."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, object]) -> ServoCalibration:
-        """Build a calibration from :meth:`to_dict` output; missing keys default.
-
-        d: Mapping of field names to values; unknown keys are rejected.
-        """
-        if not isinstance(d, Mapping):
-            raise InvalidInput("calibration", d, "must be a mapping")
-        known = [f.name for f in fields(cls)]
-        for key in d:
-            if key not in known:
-                reason = f"unknown key {key!r}; expected some of {', '.join(known)}"
-                raise InvalidInput("calibration", key, reason)
-        return cls(**d)
-
-
-def save_calibration(path, calibrations: Mapping[str, ServoCalibration]) -> None:
-    """Write per-joint calibrations to a JSON file.
-
-    path: File to write (overwritten).
-    calibrations: Joint name → calibration.
-    """
-    joints = {}
-    for name, calibration in calibrations.items():
-        if not isinstance(name, str) or not isinstance(calibration, ServoCalibration):
-            reason = "needs str joint names and ServoCalibration values"
-            raise InvalidInput("calibrations", name, reason)
-        joints[name] = calibration.to_dict()
-    document = {"format": _FILE_FORMAT, "version": _FILE_VERSION, "joints": joints}
-    Path(path).write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
-
-
-def load_calibration(path) -> dict[str, ServoCalibration]:
-    """Read per-joint calibrations written by :func:`save_calibration`.
-
-    path: File to read; FileNotFoundError propagates.
-    Returns joint name → calibration.
-    """
-    text = Path(path).read_text()
-    try:
-        document = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InvalidInput(str(path), text[:80], f"not valid JSON: {err}") from None
-    where = str(path)
-    if not isinstance(document, dict):
-        raise InvalidInput(where, type(document).__name__, "must hold a JSON object")
-    for key in document:
-        if key not in ("format", "version", "joints"):
-            reason = "unknown top-level key; expected format, version, joints"
-            raise InvalidInput(where, key, reason)
-    if document.get("format") != _FILE_FORMAT:
-        reason = f"not a calibration file; expected {_FILE_FORMAT!r}"
-        raise InvalidInput(f"{where}:format", document.get("format"), reason)
-    version = document.get("version")
-    if isinstance(version, bool) or version != _FILE_VERSION:
-        reason = f"unsupported version; expected {_FILE_VERSION}"
-        raise InvalidInput(f"{where}:version", version, reason)
-    joints = document.get("joints")
-    if not isinstance(joints, dict):
-        raise InvalidInput(f"{where}:joints", joints, "must be a JSON object")
-    calibrations = {}
-    for name, entry in joints.items():
-        try:
-            calibrations[name] = ServoCalibration.from_dict(entry)
-        except InvalidInput as err:
-            # Re-raised so the message says which joint of which file is bad.
-            argument = f"{where}:joints.{name}.{err.argument}"
-            raise InvalidInput(argument, err.value, err.reason) from None
-    return calibrations
