@@ -8,6 +8,8 @@ from .batch_estimator import BatchEstimator
 from .calibration import CalibrationResult, calibrate
 from .cramer_rao import cramer_rao_bound
 from .exceptions import BadSample, BadShape, EstimatorError, NotEnoughData
+from .online_estimator import OnlineEstimator
+from .online_tuning import OnlineTuning
 from .paper_estimator import PaperEstimator, PaperOutput, PaperRun
 from .payload_estimate import PARAMETERS, PayloadEstimate
 from .recording import Recording
@@ -20,6 +22,8 @@ __all__ = [
     "CalibrationResult",
     "EstimatorError",
     "NotEnoughData",
+    "OnlineEstimator",
+    "OnlineTuning",
     "PaperEstimator",
     "PaperOutput",
     "PaperRun",

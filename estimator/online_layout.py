@@ -1,0 +1,190 @@
+"""Flat vectors of ``skyscale_online_step``: layouts, event bits, χ² gate.
+
+The online step function (:mod:`estimator.online_step`) takes and returns
+flat vectors so that it can become an FMU. Their layouts are tables below:
+each block has a name, a size (``"nq"``: one entry per joint, in the arm's
+joint order) and a meaning with its unit. :class:`Layout` turns a table into
+named indices: ``STATE.pi`` is ``slice(0, 4)``, ``STATE.t_last`` the int 22.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Event bits of ``output[OUTPUT.events]`` and their names in
+#: :attr:`PayloadEstimate.events`. The first five flag the sample as bad
+#: input: the state is left as it was but for ``n_flagged``.
+#:
+#: ======  ============  ======================================================
+#: bit     name          meaning
+#: ======  ============  ======================================================
+#: 1       nonfinite     NaN or ±inf in t, q, tau, v, a or base
+#: 2       time          t not after the last processed sample (back/repeat)
+#: 4       saturated     a reading with abs(reading) ≥ its saturation limit
+#: 8       quaternion    base quaternion (x, y, z, w) norm off 1 by > 1e-3
+#: 16      malformed     Python only: wrong length or type, never fed in
+#: 32      gated         test ratio > 1: sample rejected, π4 untouched
+#: 64      change        covariance reset to the prior (a change detected)
+#: 128     grasp         the change was the upward CUSUM (mass rose)
+#: 256     release       the change was the downward CUSUM (mass fell)
+#: ======  ============  ======================================================
+EVENT_NONFINITE = 1
+EVENT_TIME = 2
+EVENT_SATURATED = 4
+EVENT_QUATERNION = 8
+EVENT_MALFORMED = 16
+EVENT_GATED = 32
+EVENT_CHANGE = 64
+EVENT_GRASP = 128
+EVENT_RELEASE = 256
+EVENT_NAMES = {
+    EVENT_NONFINITE: "nonfinite",
+    EVENT_TIME: "time",
+    EVENT_SATURATED: "saturated",
+    EVENT_QUATERNION: "quaternion",
+    EVENT_MALFORMED: "malformed",
+    EVENT_GATED: "gated",
+    EVENT_CHANGE: "change",
+    EVENT_GRASP: "grasp",
+    EVENT_RELEASE: "release",
+}
+#: The bits that flag a sample as bad input.
+EVENTS_FLAGGED = (
+    EVENT_NONFINITE | EVENT_TIME | EVENT_SATURATED | EVENT_QUATERNION | EVENT_MALFORMED
+)
+
+
+def event_names(bits: int) -> tuple[str, ...]:
+    """Names of the events set in a bitmask, in bit order."""
+    return tuple(name for bit, name in EVENT_NAMES.items() if bits & bit)
+
+
+class Layout:
+    """Named blocks of a flat vector, laid out one after another.
+
+    Each block becomes an attribute: an int for a block of size one, a slice
+    otherwise; ``size`` is the vector's length and ``blocks`` the table.
+    """
+
+    def __init__(self, name: str, blocks, nq: int = 0) -> None:
+        self.name = name
+        self.blocks = tuple((b, nq if s == "nq" else s, doc) for b, s, doc in blocks)
+        at = 0
+        for block, size, _ in self.blocks:
+            setattr(self, block, at if size == 1 else slice(at, at + size))
+            at += size
+        self.size = at
+
+    def __repr__(self) -> str:
+        return f"Layout({self.name!r}, size={self.size})"
+
+    def describe(self) -> str:
+        """The layout as a text table: index range, name, meaning."""
+        lines, at = [], 0
+        for block, size, doc in self.blocks:
+            where = f"{at}" if size == 1 else f"{at}:{at + size}"
+            lines.append(f"{where:>7}  {block:<22} {doc}")
+            at += size
+        return "\n".join(lines)
+
+
+#: ``state``: everything the filter carries from one sample to the next.
+STATE_BLOCKS = (
+    ("pi", 4, "π4 = m [kg], m·cx, m·cy, m·cz [kg·m] (tool frame)"),
+    ("covariance", 16, "P, covariance of π4, 4×4 row-major"),
+    ("cusum_up", 1, "upward CUSUM statistic [σ]"),
+    ("cusum_down", 1, "downward CUSUM statistic [σ]"),
+    ("t_last", 1, "time of the last processed sample [s]"),
+    ("started", 1, "1 once a sample has been processed"),
+    ("n_accepted", 1, "samples used"),
+    ("n_rejected", 1, "samples gated (test ratio > 1)"),
+    ("n_flagged", 1, "samples flagged as bad input"),
+    ("n_changes", 1, "changes detected (covariance resets)"),
+    ("good_run", 1, "consecutive good samples (valid hysteresis)"),
+    ("bad_run", 1, "consecutive bad samples (valid hysteresis)"),
+    ("reject_run", 1, "consecutive gated samples"),
+    ("valid", 1, "valid flag (0/1)"),
+    ("settled", 1, "settled flag (0/1)"),
+    ("t_change", 1, "time of the last change [s], NaN before one"),
+    ("residual_rms", 1, "RMS of y − H π4 after the last processed sample [N·m]"),
+)
+
+#: ``output``: the estimate after the step. θ = (m, cx, cy, cz), c = m·c/m.
+OUTPUT_BLOCKS = (
+    ("theta", 4, "m [kg], cx, cy, cz [m] (tool frame); NaN if not identifiable"),
+    ("std", 4, "standard deviations of θ [kg, m]; NaN if not identifiable"),
+    ("valid", 1, "valid (0/1)"),
+    ("settled", 1, "settled (0/1)"),
+    ("test_ratio", 1, "NIS / gate of this sample; NaN if flagged"),
+    ("events", 1, "event bitmask of this sample (EVENT_*)"),
+    ("n_accepted", 1, "samples used"),
+    ("n_rejected", 1, "samples gated"),
+    ("n_flagged", 1, "samples flagged as bad input"),
+    ("n_changes", 1, "changes detected"),
+    ("identifiable", 4, "1 where m, cx, cy, cz are determined"),
+    ("nis", 1, "normalised innovation squared; NaN if flagged"),
+    ("t", 1, "time of the estimate (last processed sample) [s]"),
+    ("t_change", 1, "time of the last change [s], NaN before one"),
+    ("residual_rms", 1, "RMS torque residual of the last processed sample [N·m]"),
+    ("z", 1, "normalised mass innovation fed to the CUSUM [σ]; NaN if flagged"),
+    ("covariance", 16, "covariance of θ, 4×4 row-major; NaN rows where unknown"),
+)
+
+#: ``input``: one sample.
+INPUT_BLOCKS = (
+    ("t", 1, "time [s]"),
+    ("q", "nq", "joint angles [rad]"),
+    ("tau", "nq", "servo torque readings [N·m], servo sense, uncalibrated"),
+    ("v", "nq", "joint velocities [rad/s]"),
+    ("a", "nq", "joint accelerations [rad/s²]"),
+    ("base", 13, "BaseMotion.as_vector(): quaternion x, y, z, w, ω, α, a"),
+)
+
+#: ``params``: calibration, noise and tuning (see :class:`OnlineTuning`).
+PARAM_BLOCKS = (
+    ("gain", "nq", "calibration gain [-]"),
+    ("offset", "nq", "calibration offset [N·m]"),
+    ("friction", "nq", "Coulomb band half-width [N·m]"),
+    ("direction", "nq", "servo sense vs URDF axis (±1)"),
+    ("noise_std", "nq", "torque noise σ [N·m]"),
+    ("saturation", "nq", "abs(reading) at which it is saturated [N·m] (inf: none)"),
+    ("process_noise_mass", 1, "random-walk density of m [kg/√s]"),
+    ("process_noise_moment", 1, "random-walk density of m·c [kg·m/√s]"),
+    ("gate", 1, "χ²(nq) gate on NIS"),
+    ("cusum_drift", 1, "CUSUM drift [σ]"),
+    ("cusum_threshold", 1, "CUSUM threshold [σ]"),
+    ("cusum_clip", 1, "bound on each CUSUM increment's z [σ]"),
+    ("reject_reset", 1, "consecutive gated samples forcing a reset"),
+    ("valid_std", 1, "mass std below which a sample is good [kg]"),
+    ("settled_std", 1, "mass std that means settled [kg]"),
+    ("valid_count", 1, "good samples in a row to become valid"),
+    ("invalid_count", 1, "bad samples in a row to lose validity"),
+    ("identifiable_ratio", 1, "variance / prior variance below which determined"),
+    ("com_min_mass", 1, "mass below which c is NaN [kg]"),
+    ("prior", 4, "π4 before any sample"),
+    ("prior_std", 4, "std of the prior, also the reset covariance's"),
+)
+
+STATE = Layout("state", STATE_BLOCKS)
+OUTPUT = Layout("output", OUTPUT_BLOCKS)
+
+
+def input_layout(nq: int) -> Layout:
+    """Layout of ``input`` for an arm of nq joints (size 1 + 4·nq + 13)."""
+    return Layout("input", INPUT_BLOCKS, nq)
+
+
+def param_layout(nq: int) -> Layout:
+    """Layout of ``params`` for an arm of nq joints (size 6·nq + 21)."""
+    return Layout("params", PARAM_BLOCKS, nq)
+
+
+def initial_state(params, nq: int) -> np.ndarray:
+    """The state before any sample: π4 = prior, P = diag(prior_std²)."""
+    lay = param_layout(nq)
+    params = np.asarray(params, dtype=float).reshape(-1)
+    state = np.zeros(STATE.size)
+    state[STATE.pi] = params[lay.prior]
+    state[STATE.covariance] = np.diag(params[lay.prior_std] ** 2).reshape(-1)
+    state[STATE.t_change] = state[STATE.residual_rms] = np.nan
+    return state
