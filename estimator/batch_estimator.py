@@ -17,6 +17,7 @@ from .payload_model import (
     identifiable_mask,
     parameter_jacobian,
     point_mass_parameters,
+    pose_groups,
     regression_data,
 )
 from .recording import Recording
@@ -251,6 +252,30 @@ class BatchEstimator:
             x[free] = np.clip(x[free] + step, lo[free], hi[free])
         return x
 
+    @staticmethod
+    def _friction_term(sens, sigma, friction, q) -> np.ndarray:
+        """Extra information-space covariance of a friction bias held per pose.
+
+        While the arm holds a pose a servo's reading sits somewhere in its
+        band ±F and stays there: one bias b_g ~ (0, F²/3) shared by every
+        sample of pose g, a new draw at the next pose. Its effect does not
+        average out within a pose, so the covariance gains
+        ``A⁻¹ [Σ_g G_gᵀ diag(F²/3) G_g − (white part counted in A)] A⁻¹``
+        with ``G_g = Σ_{k∈g} W J_k``; the fit's weights already count F²/3 as
+        white noise once per sample, which is taken back out here.
+        """
+        if not (friction > 0).any():
+            return np.zeros((sens.shape[2], sens.shape[2]))
+        band = friction**2 / 3  # [N²·m²]
+        weighted = sens / (sigma**2)[None, :, None]  # W J_k
+        groups = pose_groups(q)
+        term = np.zeros((sens.shape[2], sens.shape[2]))
+        for g in np.unique(groups):
+            gain = weighted[groups == g].sum(axis=0)  # (nq, p)
+            term += gain.T @ (band[:, None] * gain)
+        white = np.einsum("kjp,j,kjl->pl", weighted, band, weighted)
+        return term - white
+
     def _estimate(
         self, x, data, design, residual, variance, friction, weights, recording, usable
     ):
@@ -274,9 +299,13 @@ class BatchEstimator:
         if keep.size:
             sub = info[np.ix_(keep, keep)]
             scale = np.sqrt(np.diag(sub))
-            cov[np.ix_(keep, keep)] = np.linalg.pinv(
-                sub / np.outer(scale, scale)
-            ) / np.outer(scale, scale)
+            inverse = np.linalg.pinv(sub / np.outer(scale, scale)) / np.outer(
+                scale, scale
+            )
+            bias = self._friction_term(
+                sens[:, :, keep], sigma, friction, recording.q[usable]
+            )
+            cov[np.ix_(keep, keep)] = inverse + inverse @ bias @ inverse
             cond = float(np.linalg.cond(sub / np.outer(scale, scale)))
         else:
             cond = float("inf")

@@ -12,14 +12,12 @@ from dynamics import ArmModel, Payload
 from dynamics.servo import ServoCalibration, load_calibration, save_calibration
 
 from .exceptions import NotEnoughData
-from .payload_model import point_mass_parameters, regression_data
+from .payload_model import point_mass_parameters, pose_groups, regression_data
 from .recording import Recording
 
 #: Quantile of |residual| taken as the friction band's half-width: the band
 #: should hold nearly every static reading, but one outlier must not set it.
 FRICTION_QUANTILE = 0.99
-#: Joint angles closer than this are one pose for cross-validation [rad].
-POSE_RESOLUTION = 1e-3
 
 
 @dataclass(frozen=True)
@@ -134,8 +132,7 @@ def calibrate(
     )
     residual_rms = np.sqrt(np.mean((model - predicted) ** 2, axis=0))
 
-    labels = np.unique(np.round(pose / POSE_RESOLUTION), axis=0, return_inverse=True)[1]
-    labels = labels.reshape(-1)
+    labels = pose_groups(pose)
     groups = np.unique(labels)
     cv_rms = np.full(arm.nq, np.nan)
     if groups.size >= 2:

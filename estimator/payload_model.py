@@ -110,6 +110,17 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     return RegressionData(regressor, arm_torque, np.asarray(recording.tau))
 
 
+#: Joint angles closer than this are one pose [rad].
+POSE_RESOLUTION = 1e-3
+
+
+def pose_groups(q: np.ndarray) -> np.ndarray:
+    """A label per sample (N,), equal for samples at the same pose (q (N, nq) [rad])."""
+    return np.unique(np.round(q / POSE_RESOLUTION), axis=0, return_inverse=True)[
+        1
+    ].reshape(-1)
+
+
 def identifiable_mask(
     jacobian: np.ndarray, rtol: float = 1e-7
 ) -> tuple[np.ndarray, int]:

@@ -184,3 +184,31 @@ def test_wrong_number_of_joints_is_an_error(arm):
 def test_bad_settings_name_the_value(arm, kwargs, message):
     with pytest.raises(ValueError, match=message):
         BatchEstimator(arm, **kwargs)
+
+
+@pytest.mark.slow
+def test_friction_held_per_pose_is_reported_honestly(arm):
+    """A servo stuck in its band at each pose: the std must cover that bias."""
+    from dynamics import ServoCalibration
+
+    rng = np.random.default_rng(31)
+    friction, sigma = 0.03, 0.002  # [N·m]
+    cal = {name: ServoCalibration(friction=friction) for name in arm.joint_names}
+    payload = Payload(0.273, (0.01, 0.0, -0.015))
+    clean = static_recording(arm, POSES, payload, samples_per_pose=25)
+    poses = np.repeat(np.arange(len(POSES)), 25)
+    estimator = BatchEstimator(arm, cal, noise_std=sigma)
+    errors, reported = [], []
+    for _ in range(150):
+        stuck = rng.uniform(-friction, friction, size=(len(POSES), arm.nq))[poses]
+        noise = rng.normal(scale=sigma, size=clean.tau.shape)
+        est = estimator.fit(Recording(clean.t, clean.q, clean.tau + stuck + noise))
+        errors.append(est.mass - payload.mass)
+        reported.append(est.mass_std)
+    observed = np.std(errors, ddof=1)
+    # 150 runs: the sample std is good to ≈ 6 %; ±20 % is about 3σ of that
+    assert 0.8 < np.median(reported) / observed < 1.25
+    # without the per-pose bias term the std would claim ~5× better than this
+    white_only = BatchEstimator(arm, noise_std=np.sqrt(sigma**2 + friction**2 / 3))
+    naive = white_only.fit(Recording(clean.t, clean.q, clean.tau)).mass_std
+    assert naive < 0.5 * observed
