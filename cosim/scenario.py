@@ -1,0 +1,209 @@
+"""What a simulated experiment does, stage by stage: :class:`Scenario`.
+
+A scenario is a timeline of stages. In each stage the servos hold a goal pose,
+the gripper holds a payload (mass and centre of mass, possibly none), and the
+UAV hovers, holds a tilt, or oscillates. A change of payload between stages
+is a grasp or a release; a change of pose is a move of the arm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .exceptions import ScenarioError
+
+#: Named directions of a base oscillation, in the world frame.
+DIRECTIONS = {"horizontal": (1.0, 0.0, 0.0), "vertical": (0.0, 0.0, 1.0)}
+
+
+def _positive(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(name, value, "must be a number") from exc
+    if not np.isfinite(value) or value <= 0:
+        raise ScenarioError(name, value, "must be > 0")
+    return value
+
+
+@dataclass(frozen=True)
+class BaseOscillation:
+    """The UAV moving sinusoidally along a world direction.
+
+    Position of the mount ``p(t) = amplitude · sin(2π f (t − t0)) · direction``
+    with t0 the stage's start, so velocity starts at its peak; attitude held at
+    ``roll`` and ``pitch``.
+
+    Args:
+        direction: ``"horizontal"`` (world x, the arm's plane),
+            ``"vertical"`` (world z) or a 3-vector (normalised).
+        amplitude: [m], > 0 (the paper's "10 cm" stroke is amplitude 0.05).
+        frequency: [Hz], > 0.
+        roll: Held roll [rad]. pitch: Held pitch [rad].
+    """
+
+    direction: object = "horizontal"
+    amplitude: float = 0.05
+    frequency: float = 0.5
+    roll: float = 0.0
+    pitch: float = 0.0
+
+    def __post_init__(self) -> None:
+        direction = self.direction
+        if isinstance(direction, str):
+            if direction not in DIRECTIONS:
+                raise ScenarioError(
+                    "base.direction", direction, f"must be one of {sorted(DIRECTIONS)}"
+                )
+            direction = DIRECTIONS[direction]
+        vec = np.asarray(direction, dtype=float)
+        if vec.shape != (3,) or not np.isfinite(vec).all() or not vec.any():
+            raise ScenarioError("base.direction", self.direction, "not a 3-vector")
+        object.__setattr__(self, "direction", tuple(vec / np.linalg.norm(vec)))
+        object.__setattr__(
+            self, "amplitude", _positive("base.amplitude", self.amplitude)
+        )
+        object.__setattr__(
+            self, "frequency", _positive("base.frequency", self.frequency)
+        )
+
+
+@dataclass(frozen=True)
+class BaseTilt:
+    """The UAV holding an attitude (roll, then pitch) [rad], at rest."""
+
+    roll: float = 0.0
+    pitch: float = 0.0
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of a scenario.
+
+    Args:
+        name: Shown in tables and figures.
+        duration: [s], > 0.
+        pose_deg: Goal joint angles [°], one per joint (the paper's POS()).
+        payload_mass: [kg], ≥ 0 (0: nothing in the gripper).
+        payload_com: Payload centre of mass in the tool frame [m].
+        base: ``None`` (hover), a :class:`BaseTilt` or a :class:`BaseOscillation`.
+    """
+
+    name: str
+    duration: float
+    pose_deg: tuple[float, ...]
+    payload_mass: float = 0.0
+    payload_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    base: BaseTilt | BaseOscillation | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "duration", _positive("duration", self.duration))
+        pose = tuple(float(x) for x in np.atleast_1d(self.pose_deg))
+        if not all(np.isfinite(pose)):
+            raise ScenarioError("pose_deg", self.pose_deg, "must be finite")
+        object.__setattr__(self, "pose_deg", pose)
+        mass = float(self.payload_mass)
+        if not np.isfinite(mass) or mass < 0:
+            raise ScenarioError("payload_mass", self.payload_mass, "must be ≥ 0")
+        object.__setattr__(self, "payload_mass", mass)
+        com = tuple(float(x) for x in self.payload_com)
+        if len(com) != 3 or not all(np.isfinite(com)):
+            raise ScenarioError(
+                "payload_com", self.payload_com, "must be 3 finite numbers"
+            )
+        object.__setattr__(self, "payload_com", com)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A timeline of stages, sampled by the servo bus at ``rate``.
+
+    Args:
+        name: The scenario's name.
+        stages: The stages, in order.
+        rate: Servo read rate [Hz], > 0 (the paper: 50 Hz).
+        settle: Time simulated before t = 0 for the arm to reach the first
+            pose [s], ≥ 0; not recorded.
+        start_pose_deg: Where the arm is when the simulation starts [°];
+            ``None``: hanging straight down (the paper's POS(0, 0)), so the
+            servos lift the arm into the first pose as on the bench.
+    """
+
+    name: str
+    stages: tuple[Stage, ...]
+    rate: float = 50.0
+    settle: float = 2.0
+    start_pose_deg: tuple[float, ...] | None = None
+    notes: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        stages = tuple(self.stages)
+        if not stages:
+            raise ScenarioError("stages", self.stages, "needs at least one stage")
+        nq = {len(s.pose_deg) for s in stages}
+        if len(nq) != 1:
+            raise ScenarioError(
+                "pose_deg", [s.pose_deg for s in stages], "lengths differ"
+            )
+        object.__setattr__(self, "stages", stages)
+        object.__setattr__(self, "rate", _positive("rate", self.rate))
+        settle = float(self.settle)
+        if not np.isfinite(settle) or settle < 0:
+            raise ScenarioError("settle", self.settle, "must be ≥ 0")
+        object.__setattr__(self, "settle", settle)
+        if self.start_pose_deg is not None:
+            start = tuple(float(x) for x in self.start_pose_deg)
+            if len(start) != nq.pop() or not all(np.isfinite(start)):
+                raise ScenarioError(
+                    "start_pose_deg", self.start_pose_deg, "one finite angle per joint"
+                )
+            object.__setattr__(self, "start_pose_deg", start)
+
+    @property
+    def duration(self) -> float:
+        """Recorded length [s]."""
+        return float(sum(s.duration for s in self.stages))
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Start time of each stage [s]."""
+        return np.concatenate(
+            [[0.0], np.cumsum([s.duration for s in self.stages])[:-1]]
+        )
+
+    def stage_at(self, t: float) -> int:
+        """Index of the stage running at time t [s] (the first one before 0)."""
+        return int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, None))
+
+    def start_pose(self) -> np.ndarray:
+        """The arm's angles when the simulation starts [rad]."""
+        if self.start_pose_deg is None:
+            return np.zeros(len(self.stages[0].pose_deg))
+        return np.radians(self.start_pose_deg)
+
+    def check_limits(self, lower, upper) -> None:
+        """Raise :class:`ScenarioError` if a pose leaves the joint limits [rad]."""
+        start = self.start_pose()
+        if ((start < lower) | (start > upper)).any():
+            raise ScenarioError(
+                "start_pose_deg", self.start_pose_deg, "outside the joint limits"
+            )
+        for stage in self.stages:
+            q = np.radians(stage.pose_deg)
+            if q.shape != np.shape(lower):
+                raise ScenarioError(
+                    f"{stage.name}.pose_deg",
+                    stage.pose_deg,
+                    f"needs {len(lower)} angles",
+                )
+            bad = (q < lower) | (q > upper)
+            if bad.any():
+                j = int(np.flatnonzero(bad)[0])
+                raise ScenarioError(
+                    f"{stage.name}.pose_deg[{j}]",
+                    stage.pose_deg[j],
+                    f"outside the joint limits [{np.degrees(lower[j]):.1f}°, "
+                    f"{np.degrees(upper[j]):.1f}°]",
+                )

@@ -1,0 +1,196 @@
+"""User scenarios as YAML files: :func:`load_scenario`, :func:`save_scenario`.
+
+A scenario file looks like this:
+
+.. code-block:: yaml
+
+    name: my run
+    rate: 50          # Hz, optional (50)
+    settle: 2.0       # s, optional (2.0)
+    start_pose_deg: [0, 0]   # °, optional (hanging straight down)
+    notes: free text  # optional
+    stages:
+      - name: empty
+        duration: 5     # s
+        pose_deg: [45, 45]
+        payload_mass: 0.0                 # kg, optional (0)
+      - name: shaking
+        duration: 10
+        pose_deg: [45, 45]
+        payload_mass: 0.273
+        payload_com: [0, 0, -0.01]        # m, tool frame, optional (0, 0, 0)
+        base: {oscillation: {direction: vertical, amplitude: 0.05, frequency: 2.0}}
+      - name: tilted
+        duration: 5
+        pose_deg: [45, 45]
+        base: {tilt: {roll: 0.0, pitch: 0.1}}   # rad
+
+A stage without ``base`` hovers; ``base`` holds exactly one of ``oscillation``
+(``direction``, ``amplitude`` [m], ``frequency`` [Hz] required; ``roll``,
+``pitch`` [rad] optional) or ``tilt`` (``roll``, ``pitch`` [rad], optional).
+``direction`` is ``horizontal``, ``vertical`` or a 3-vector. Every problem is
+a :class:`ScenarioError` whose ``field`` is the full path of the culprit
+(``stages[1].base.oscillation.frequency``).
+
+Joint-limit checks need the arm, so the simulator calls
+:meth:`Scenario.check_limits` before anything is simulated; the loader checks
+only the scenario itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict
+from numbers import Real
+from pathlib import Path
+
+import yaml
+
+from .exceptions import ScenarioError
+from .scenario import DIRECTIONS, BaseOscillation, BaseTilt, Scenario, Stage
+from .scenario_fields import number, numbers, renamed
+from .scenario_fields import text as as_text
+
+
+def _spec(required: str, optional: str = "") -> dict[str, bool]:
+    return {**dict.fromkeys(required.split(), True), **dict.fromkeys(optional.split())}
+
+
+# field -> required (None: optional)
+_TOP = _spec("name stages", "rate settle start_pose_deg notes")
+_STAGE = _spec("name duration pose_deg", "payload_mass payload_com base")
+_BASE = _spec("", "oscillation tilt")
+_OSCILLATION = _spec("direction amplitude frequency", "roll pitch")
+_TILT = _spec("", "roll pitch")
+
+
+def _fields(data: object, path: str, spec: dict) -> dict:
+    # checks the keys of one mapping and converts the values it knows the type of
+    if not isinstance(data, Mapping):
+        raise ScenarioError(path or "scenario", data, "must be a mapping")
+    prefix = f"{path}." if path else ""
+    # unknown first: a misspelt field is also a missing one, and the typo is the news
+    for key, value in data.items():
+        if key not in spec:
+            known = ", ".join(spec)
+            raise ScenarioError(f"{prefix}{key}", value, f"unknown field ({known})")
+    for key, required in spec.items():
+        if required and key not in data:
+            raise ScenarioError(prefix + key, None, "missing required field")
+    return {
+        k: _CONVERT[k](v, prefix + k) if k in _CONVERT else v for k, v in data.items()
+    }
+
+
+def _base(data: object, path: str) -> BaseOscillation | BaseTilt | None:
+    if data is None:
+        return None
+    data = _fields(data, path, _BASE)
+    if len(data) != 1:
+        raise ScenarioError(path, data, "needs exactly one of oscillation, tilt")
+    ((kind, spec),) = data.items()
+    path = f"{path}.{kind}"
+    if kind == "tilt":
+        return BaseTilt(**_fields(spec, path, _TILT))
+    kw = _fields(spec, path, _OSCILLATION)
+    if not isinstance(kw["direction"], str):
+        kw["direction"] = numbers(kw["direction"], f"{path}.direction", 3)
+    # the dataclass says "base.amplitude"; here it lives under base.oscillation
+    with renamed(f"{path}.", {f"base.{k}": k for k in _OSCILLATION}):
+        return BaseOscillation(**kw)
+
+
+def _stage(data: object, path: str) -> Stage:
+    kw = _fields(data, path, _STAGE)
+    kw["base"] = _base(kw.get("base"), f"{path}.base")
+    with renamed(f"{path}."):
+        return Stage(**kw)
+
+
+_CONVERT = {
+    **dict.fromkeys(["name", "notes"], as_text),
+    **dict.fromkeys("rate settle duration payload_mass".split(), number),
+    **dict.fromkeys("amplitude frequency roll pitch".split(), number),
+    "pose_deg": numbers,
+    "payload_com": lambda value, path: numbers(value, path, 3),
+}
+
+
+def scenario_from_dict(data: object) -> Scenario:
+    """A :class:`Scenario` from the mapping of the module's YAML format.
+
+    Durations [s], angles [°], masses [kg], lengths [m], rates [Hz], tilts [rad].
+    Raises :class:`ScenarioError` naming the full path of the bad field.
+    """
+    kw = _fields(data, "", _TOP)
+    raw = kw.pop("stages")
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError("stages", raw, "must be a non-empty list of stages")
+    stages = tuple(_stage(s, f"stages[{i}]") for i, s in enumerate(raw))
+    for i, stage in enumerate(stages):
+        if len(stage.pose_deg) != len(stages[0].pose_deg):
+            reason = "not as many angles as stages[0].pose_deg"
+            raise ScenarioError(f"stages[{i}].pose_deg", stage.pose_deg, reason)
+    return Scenario(stages=stages, **kw)
+
+
+def _plain(x: object) -> object:
+    # yaml.safe_dump takes plain types only: no tuples, no numpy scalars
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return float(x) if isinstance(x, Real) else x
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """The mapping of the YAML format for ``scenario`` (units as in the format).
+
+    Named directions are written by name; a custom direction is written as
+    its unit vector, which may come back one ulp off once re-normalised.
+    """
+    out = {"name": scenario.name, "rate": scenario.rate, "settle": scenario.settle}
+    if scenario.start_pose_deg is not None:
+        out["start_pose_deg"] = scenario.start_pose_deg
+    if scenario.notes:
+        out["notes"] = scenario.notes
+    out["stages"] = []
+    for stage in scenario.stages:
+        item = {k: getattr(stage, k) for k in _STAGE if k != "base"}
+        if stage.base is not None:
+            base = asdict(stage.base)
+            if isinstance(stage.base, BaseTilt):
+                item["base"] = {"tilt": base}
+            else:
+                named = [k for k, v in DIRECTIONS.items() if v == base["direction"]]
+                base["direction"] = named[0] if named else base["direction"]
+                item["base"] = {"oscillation": base}
+        out["stages"].append(item)
+    return _plain(out)
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    """Write ``scenario`` to the YAML file ``path`` [units of the format]."""
+    text = yaml.safe_dump(
+        scenario_to_dict(scenario),
+        sort_keys=False,
+        allow_unicode=True,
+        default_flow_style=None,
+    )
+    Path(path).write_text(text, encoding="utf-8")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a :class:`Scenario` from the YAML file ``path`` (format: module doc).
+
+    A file that is not YAML, or whose top is not a mapping, is a
+    :class:`ScenarioError` naming the file; a missing file is an ``OSError``.
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), str(exc).splitlines()[0], "is not YAML") from exc
+    if not isinstance(data, Mapping):
+        raise ScenarioError(str(path), data, "must hold a YAML mapping (a scenario)")
+    return scenario_from_dict(data)

@@ -1,0 +1,216 @@
+"""A Dynamixel servo as the simulator sees it: :class:`ServoModel`.
+
+Per joint: the servo's position controller (MX-28: PID on the position error
+in ticks; AX-18A: compliance margin/slope with punch) computes a duty in
+register units (0–1023, signed), limited by the torque limit. The motor turns
+that duty into torque, less back-EMF at speed; the gears add Coulomb friction
+with stiction (:mod:`cosim.friction`). The bus reads the encoder (quantised
+ticks) and Present Load — the controller's duty, quantised to 1/1024, with
+the direction bit — at the read rate, after a latency, with noise.
+
+Sign convention (an assumption that makes the paper's Listing 1 consistent):
+Present Load reports the direction of the *external* load, opposite to the
+torque the motor applies, so holding the arm up against gravity on the +x side
+reads negative — the listing divides by −9.81 for that reason. The decoded
+reading is therefore ``−duty/1024 · stall``: calibration direction −1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from dynamics.servo import AX18A, MX28, ServoSpec
+
+from .exceptions import ScenarioError
+
+#: Largest duty the controller can command [register units].
+DUTY_MAX = 1023
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """Every parameter of one simulated servo, with its source or assumption.
+
+    Attributes:
+        spec: Datasheet model (ticks, stall torque, no-load speed).
+        controller: ``"pid"`` (MX-28) or ``"compliance"`` (AX-18A).
+        p_gain, i_gain, d_gain: MX-28 PID registers (e-manual defaults 32, 0,
+            0); duty = P/8 · e + I·1000/2048 · ∫e dt + D·4/1000 · de/dt with e
+            in ticks (e-manual MX-28 gain conversions).
+        compliance_margin: AX-18A dead band [ticks] (e-manual default 1).
+        compliance_slope: AX-18A ramp length [ticks] (e-manual default 32).
+        punch: AX-18A minimum duty outside the margin (e-manual default 32).
+        torque_limit: Duty limit [register units] (e-manual default 1023).
+        torque_gain: Output torque per duty, in datasheet stall torques per
+            full duty. Tuned so that the paper's Table I is reproduced (it
+            plays the part of the paper's correction factor: the load register
+            under-reports the torque the servo delivers).
+        coulomb: Gear Coulomb friction at the output [N·m] (public fits of
+            Dynamixel-class servos: 0.02–0.09 N·m).
+        stiction: Break-away friction [N·m], ≥ coulomb (assumed 1.3 ×).
+        viscous: Viscous friction [N·m·s/rad] (assumed).
+        rotor_inertia: Motor rotor inertia reflected at the output, gear
+            ratio squared included [kg·m²] (assumed: ~1e-7 kg·m² rotor).
+        no_load_speed: [rad/s] at 12 V (e-manual: MX-28 55 rpm, AX-18A 97 rpm):
+            back-EMF takes the torque to zero at this speed.
+        voltage: Supply [V].
+        load_offset: What Present Load reads at zero duty [register units,
+            the motor's sense] (tuned: the zero that the paper's arm
+            compensation and correction factors imply for its servos).
+        load_noise: Std of the Present Load reading [register units].
+        latency: Age of a reading when it reaches the bus [s].
+    """
+
+    spec: ServoSpec
+    controller: str
+    p_gain: float = 32.0
+    i_gain: float = 0.0
+    d_gain: float = 0.0
+    compliance_margin: float = 1.0
+    compliance_slope: float = 32.0
+    punch: float = 32.0
+    torque_limit: float = DUTY_MAX
+    torque_gain: float = 1.0
+    coulomb: float = 0.03
+    stiction: float = 0.04
+    viscous: float = 0.01
+    rotor_inertia: float = 0.004
+    no_load_speed: float = 5.76
+    voltage: float = 12.0
+    load_offset: float = 0.0
+    load_noise: float = 1.0
+    latency: float = 0.0
+    name: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if self.controller not in ("pid", "compliance"):
+            raise ScenarioError(
+                "servo.controller", self.controller, "'pid' or 'compliance'"
+            )
+        for attr in ("torque_gain", "no_load_speed", "voltage", "compliance_slope"):
+            value = getattr(self, attr)
+            if not np.isfinite(value) or value <= 0:
+                raise ScenarioError(f"servo.{attr}", value, "must be > 0")
+        for attr in (
+            "coulomb",
+            "viscous",
+            "rotor_inertia",
+            "load_noise",
+            "latency",
+            "p_gain",
+            "i_gain",
+            "d_gain",
+            "compliance_margin",
+            "punch",
+        ):
+            value = getattr(self, attr)
+            if not np.isfinite(value) or value < 0:
+                raise ScenarioError(f"servo.{attr}", value, "must be ≥ 0")
+        if self.stiction < self.coulomb:
+            raise ScenarioError("servo.stiction", self.stiction, "must be ≥ coulomb")
+        if not 0 < self.torque_limit <= DUTY_MAX:
+            raise ScenarioError(
+                "servo.torque_limit", self.torque_limit, "must be in (0, 1023]"
+            )
+
+    @property
+    def stall_torque(self) -> float:
+        """Datasheet stall torque at the supply voltage [N·m]."""
+        return float(self.spec.stall_torque(self.voltage))
+
+    @property
+    def torque_per_duty(self) -> float:
+        """Output torque per register unit of duty at standstill [N·m]."""
+        return self.torque_gain * self.stall_torque / DUTY_MAX
+
+    def without_friction(self) -> ServoModel:
+        """The same servo with frictionless gears."""
+        return replace(self, coulomb=0.0, stiction=0.0, viscous=0.0)
+
+
+def mx28(**overrides) -> ServoModel:
+    """The MX-28 at joint 1, tuned to the paper (see :mod:`cosim.fidelity`)."""
+    params = dict(
+        spec=MX28,
+        controller="pid",
+        torque_gain=2.4,
+        coulomb=0.04,
+        stiction=0.052,
+        viscous=0.01,
+        rotor_inertia=193**2 * 1.0e-7,
+        no_load_speed=55 * 2 * np.pi / 60,
+        name="MX-28",
+    )
+    params.update(overrides)
+    return ServoModel(**params)
+
+
+def ax18a(**overrides) -> ServoModel:
+    """The AX-18A at joint 2, tuned to the paper (see :mod:`cosim.fidelity`)."""
+    params = dict(
+        spec=AX18A,
+        controller="compliance",
+        torque_gain=1.65,
+        coulomb=0.02,
+        stiction=0.026,
+        viscous=0.005,
+        rotor_inertia=254**2 * 0.5e-7,
+        no_load_speed=97 * 2 * np.pi / 60,
+        name="AX-18A",
+    )
+    params.update(overrides)
+    return ServoModel(**params)
+
+
+def paper_servos() -> tuple[ServoModel, ServoModel]:
+    """The paper's two joint servos (MX-28 at the mount, AX-18A at joint 2)."""
+    return mx28(), ax18a()
+
+
+class ServoController:
+    """The position controllers of all joints, stepped at the simulation rate.
+
+    Vectorised over the joints: it runs at every simulation step.
+    """
+
+    def __init__(self, servos: tuple[ServoModel, ...]) -> None:
+        self.servos = servos
+        col = lambda attr: np.array([getattr(s, attr) for s in servos], dtype=float)  # noqa: E731
+        self.pid = np.array([s.controller == "pid" for s in servos])
+        self.kp = col("p_gain") / 8  # [duty/tick], e-manual MX-28 conversion
+        self.ki = col("i_gain") * 1000 / 2048  # [duty/(tick·s)]
+        self.kd = col("d_gain") * 4 / 1000  # [duty·s/tick]
+        self.margin = col("compliance_margin")
+        self.ramp = DUTY_MAX / col("compliance_slope")  # [duty/tick]
+        self.punch = col("punch")
+        self.limit = col("torque_limit")
+        self.torque_per_duty = np.array([s.torque_per_duty for s in servos])
+        self.back_emf = DUTY_MAX / col("no_load_speed")  # [duty·s/rad]
+        self.integral = np.zeros(len(servos))
+        self.last_error = np.zeros(len(servos))
+
+    def duty(
+        self, goal_ticks: np.ndarray, present_ticks: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """Signed duty of each servo [register units] for this control step."""
+        error = goal_ticks - present_ticks  # [ticks]
+        self.integral += error * dt
+        pid = self.kp * error + self.ki * self.integral
+        pid += self.kd * (error - self.last_error) / dt
+        self.last_error = error
+        outside = np.abs(error) > self.margin
+        compliance = np.sign(error) * (
+            self.punch + (np.abs(error) - self.margin) * self.ramp
+        )
+        u = np.where(self.pid, pid, np.where(outside, compliance, 0.0))
+        return np.clip(np.round(u), -self.limit, self.limit)
+
+    def motor_torque(self, duty: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Torque at the output shaft before gear friction [N·m].
+
+        A DC motor's torque falls linearly with speed to zero at no-load speed
+        (back-EMF); with duty d the line is ``k (d − v/v₀ · 1023)``.
+        """
+        return self.torque_per_duty * (duty - velocity * self.back_emf)
