@@ -15,6 +15,7 @@ from .payload_estimate import PayloadEstimate
 from .payload_model import (
     calibration_list,
     identifiable_mask,
+    marginal_covariance,
     parameter_jacobian,
     point_mass_parameters,
     pose_groups,
@@ -49,12 +50,16 @@ class BatchEstimator:
             estimates it from the residuals. A calibration's friction band
             adds ``friction²/3`` (a uniform bounded bias) to each variance.
         com_bounds: ((lo, hi) × 3) box for c in the tool frame [m]; the
-            default is a 15 cm reach around the grasp point.
+            default is a 15 cm reach around the grasp point. ``lo == hi``
+            fixes that component (known, e.g. an object centred on the grasp
+            point as in the paper): it is reported as given, with zero std.
         max_mass: Upper bound on m [kg].
         loss: ``"l2"`` or ``"huber"``.
         huber_delta: Huber threshold in noise standard deviations.
         fit_calibration: Also fit each joint's gain and offset (the direction
             of the given calibration is kept).
+        valid_mass_std: ``valid`` needs the mass's std below this [kg]: an
+            identifiable but ill-conditioned mass is not one to fly with.
     """
 
     def __init__(
@@ -68,14 +73,17 @@ class BatchEstimator:
         loss: str = "l2",
         huber_delta: float = 1.345,
         fit_calibration: bool = False,
+        valid_mass_std: float = 0.05,
     ) -> None:
         if loss not in ("l2", "huber"):
             raise ValueError(f"loss must be 'l2' or 'huber', got {loss!r}")
         bounds = np.asarray(com_bounds, dtype=float)
-        if bounds.shape != (3, 2) or not (bounds[:, 0] < bounds[:, 1]).all():
+        if bounds.shape != (3, 2) or not (bounds[:, 0] <= bounds[:, 1]).all():
             raise ValueError(
-                f"com_bounds must be 3 (lo < hi) pairs, got {com_bounds!r}"
+                f"com_bounds must be 3 (lo ≤ hi) pairs, got {com_bounds!r}"
             )
+        if not valid_mass_std > 0:
+            raise ValueError(f"valid_mass_std must be > 0, got {valid_mass_std!r}")
         if not max_mass > 0:
             raise ValueError(f"max_mass must be > 0, got {max_mass!r}")
         self.arm = arm
@@ -92,6 +100,8 @@ class BatchEstimator:
         self.loss = loss
         self.huber_delta = float(huber_delta)
         self.fit_calibration = bool(fit_calibration)
+        self.valid_mass_std = float(valid_mass_std)
+        self._fixed = np.r_[False, bounds[:, 0] == bounds[:, 1]]
         self._solver = None
 
     # --------------------------------------------------------------- solver
@@ -159,12 +169,15 @@ class BatchEstimator:
         # unknown noise: start from equal weights, then learn it from residuals
         variance = np.ones(self.arm.nq) if self.noise_std is None else self.noise_std**2
         weights = np.ones_like(target)
-        theta = self._initial_guess(data, reading_cal)
+        starts = self._initial_guesses(data, reading_cal)
         for _ in range(3 if self.noise_std is None else 1):
-            x, residual = self._solve(
-                design, target, weights, variance, friction, theta
-            )
-            theta = x
+            fits = [
+                self._solve(design, target, weights, variance, friction, start)
+                for start in starts
+            ]
+            w = 1.0 / (variance + friction**2 / 3)
+            x, residual = min(fits, key=lambda fit: float(np.sum(w * fit[1] ** 2)))
+            starts = [x]
             if self.noise_std is None:
                 variance = np.maximum(
                     np.mean(residual**2, axis=0) - friction**2 / 3,
@@ -187,25 +200,39 @@ class BatchEstimator:
             x, data, design, residual, variance, friction, weights, recording, usable
         )
 
-    def _initial_guess(self, data, reading_cal) -> np.ndarray:
+    def _initial_guesses(self, data, reading_cal) -> list[np.ndarray]:
+        """Starts for the fit: the linear least-squares π, and c at the box centre.
+
+        m = 0 is a stationary point of the fit (there c has no effect), which
+        a start from a wild linear solution can slide into; the second start
+        (mass alone, c in the middle of its box) does not.
+        """
         y = (reading_cal - data.arm_torque).reshape(-1)
         first = data.regressor[:, :, :4].reshape(-1, 4)
+        lo, hi = self.com_bounds[:, 0], self.com_bounds[:, 1]
         pi4, *_ = np.linalg.lstsq(first, y, rcond=None)
         mass = float(np.clip(pi4[0], 1e-3, self.max_mass))
-        com = np.clip(pi4[1:] / mass, self.com_bounds[:, 0], self.com_bounds[:, 1])
-        guess = [mass, *com]
+        centre = self.com_bounds.mean(axis=1)
+        column = first @ np.r_[1.0, centre]
+        mass_alone = float(
+            np.clip(column @ y / max(column @ column, 1e-300), 1e-3, self.max_mass)
+        )
+        starts = [[mass, *np.clip(pi4[1:] / mass, lo, hi)], [mass_alone, *centre]]
         if self.fit_calibration:
-            guess += [cal.gain for cal in self.calibrations]
-            guess += [cal.offset for cal in self.calibrations]
-        return np.array(guess)
+            extra = [cal.gain for cal in self.calibrations]
+            extra += [cal.offset for cal in self.calibrations]
+            starts = [s + extra for s in starts]
+        return [np.array(s) for s in starts]
 
     def _solve(self, design, target, weights, variance, friction, start):
         w = weights / (variance + friction**2 / 3)  # (N, nq)
         weighted = design * w[:, :, None]
         hess = np.einsum("kji,kjl->il", weighted, design)
         grad = np.einsum("kji,kj->i", weighted, target)
-        # IPOPT's tolerances are absolute: bring the objective to order one
-        scale = 1.0 / (np.abs(np.diag(hess)).max() + 1e-300)
+        # IPOPT's tolerances are absolute: bring the objective to order one.
+        # With this scale it is ½ (RSS − RSS at π = 0) / (RSS at π = 0): from
+        # 0 (explains nothing) down to −½ (explains everything).
+        scale = 1.0 / (np.sum(w * target**2) + 1e-300)
         hess, grad = hess * scale, grad * scale
         # a vanishing pull towards zero makes the directions the data cannot
         # see well-defined without moving the ones it can
@@ -230,9 +257,16 @@ class BatchEstimator:
         """Gauss–Newton steps on the variables off their bounds.
 
         IPOPT stops at its tolerance; a few exact steps on the (tiny) problem
-        take the free variables to the optimum to round-off.
+        take the free variables to the optimum to round-off. A step is kept
+        only if it lowers the cost (halved until it does): along a direction
+        the data barely see, a full step could jump anywhere.
         """
         root_w = np.sqrt(w)
+
+        def cost(x):
+            z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
+            return float(np.sum(((target - design @ z) * root_w) ** 2))
+
         for _ in range(steps):
             free = (x > lo + 1e-9) & (x < hi - 1e-9)
             if not free.any():
@@ -248,8 +282,14 @@ class BatchEstimator:
                 resid.reshape(-1),
                 rcond=1e-10,
             )
-            x = x.copy()
-            x[free] = np.clip(x[free] + step, lo[free], hi[free])
+            before = cost(x)
+            for _ in range(20):
+                trial = x.copy()
+                trial[free] = np.clip(x[free] + step, lo[free], hi[free])
+                if cost(trial) <= before:
+                    x = trial
+                    break
+                step = step / 2
         return x
 
     @staticmethod
@@ -288,27 +328,24 @@ class BatchEstimator:
             signed = data.reading * direction
             sens = np.concatenate([sens, -signed[:, :, None] * eye, -eye], axis=2)
         sigma = np.sqrt(variance + friction**2 / 3)
+        fixed = np.zeros(sens.shape[2], dtype=bool)
+        fixed[:4] = self._fixed
+        sens[:, :, fixed] = 0.0  # known components carry no uncertainty
         whitened = (sens / sigma[None, :, None]).reshape(-1, sens.shape[2])
         mask_all, rank = identifiable_mask(whitened)
         if theta[0] <= 0.0:
             mask_all[1:4] = False  # no mass, no centre of mass
-        mask = mask_all[:4]
+        mask = mask_all[:4] | fixed[:4]
         info = whitened.T @ whitened
-        cov = np.full_like(info, np.nan)
-        keep = np.flatnonzero(mask_all)
-        if keep.size:
-            sub = info[np.ix_(keep, keep)]
-            scale = np.sqrt(np.diag(sub))
-            inverse = np.linalg.pinv(sub / np.outer(scale, scale)) / np.outer(
-                scale, scale
-            )
-            bias = self._friction_term(
-                sens[:, :, keep], sigma, friction, recording.q[usable]
-            )
-            cov[np.ix_(keep, keep)] = inverse + inverse @ bias @ inverse
-            cond = float(np.linalg.cond(sub / np.outer(scale, scale)))
-        else:
-            cond = float("inf")
+        # marginal, not conditional: the pseudo-inverse over every column the
+        # data touch, read off where the data determine a component
+        inverse, cond = marginal_covariance(info)
+        bias = self._friction_term(sens, sigma, friction, recording.q[usable])
+        cov = inverse + inverse @ bias @ inverse
+        cov[~mask_all, :] = np.nan
+        cov[:, ~mask_all] = np.nan
+        cov[fixed, :] = 0.0
+        cov[:, fixed] = 0.0
         status = getattr(self, "_status", "")
         converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         extras = {
@@ -325,7 +362,7 @@ class BatchEstimator:
             theta,
             cov[:4, :4],
             mask,
-            valid=bool(mask[0] and converged),
+            valid=bool(mask[0] and converged and cov[0, 0] <= self.valid_mass_std**2),
             settled=bool(converged),
             residual_rms=float(np.sqrt(np.mean(residual**2))),
             condition_number=cond,

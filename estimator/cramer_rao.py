@@ -8,7 +8,7 @@ import numpy as np
 
 from dynamics import ArmModel, Payload
 
-from .payload_model import identifiable_mask, regression_data
+from .payload_model import identifiable_mask, marginal_covariance, regression_data
 from .recording import Recording
 
 
@@ -55,9 +55,7 @@ def cramer_rao_bound(
     mask, _ = identifiable_mask(stacked)
     if theta[0] <= 0.0:
         mask[1:] = False
-    bound = np.full((4, 4), np.nan)
-    keep = np.flatnonzero(mask)
-    if keep.size:
-        info = stacked[:, keep].T @ stacked[:, keep]
-        bound[np.ix_(keep, keep)] = np.linalg.inv(info)
+    bound, _ = marginal_covariance(stacked.T @ stacked)
+    bound[~mask, :] = np.nan
+    bound[:, ~mask] = np.nan
     return bound

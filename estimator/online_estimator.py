@@ -21,10 +21,10 @@ from .online_layout import (
     EVENT_MALFORMED,
     EVENT_SATURATED,
     OUTPUT,
-    STATE,
     event_names,
     initial_state,
     input_layout,
+    state_layout,
 )
 from .online_step import build_step_function
 from .online_tuning import OnlineTuning, step_parameters
@@ -64,7 +64,13 @@ class OnlineEstimator:
         arm: The :class:`~dynamics.ArmModel`.
         calibration: Joint name → :class:`ServoCalibration` (missing joints:
             identity), a :class:`CalibrationResult`, or None for identity.
-        noise_std: Torque noise σ per joint, scalar or (nq,) [N·m], > 0.
+            Its ``friction`` [N·m] is the Coulomb band of a bias that stays
+            put while the arm holds still: the filter considers it (see
+            :mod:`estimator.online_step`), so the reported std includes what
+            it can do to the estimate and stops shrinking at one pose; moving
+            by more than ``friction_decorrelation`` re-draws it.
+        noise_std: White torque noise σ per joint, scalar or (nq,) [N·m],
+            > 0 (not the friction band: that is ``calibration``'s).
         saturation: (nq,) limit of a reading [N·m]; a reading with
             abs(reading) ≥ it is flagged. Default +inf (no check); pass e.g.
             stall torque × 1023/1024, the Present Load register's end.
@@ -87,7 +93,7 @@ class OnlineEstimator:
         self.arm = arm
         self.tuning = OnlineTuning(**tuning)
         self._nq = arm.nq
-        self._in = input_layout(arm.nq)
+        self._in, self._st = input_layout(arm.nq), state_layout(arm.nq)
         self._params = step_parameters(
             arm, calibration, noise_std, saturation, self.tuning
         )
@@ -95,8 +101,8 @@ class OnlineEstimator:
         if arm not in _FUNCTIONS:
             _FUNCTIONS[arm] = build_step_function(arm)
         self._function = _FUNCTIONS[arm]
-        self._state = np.zeros(STATE.size)
-        self._next = np.zeros(STATE.size)
+        self._state = np.zeros(self._st.size)
+        self._next = np.zeros(self._st.size)
         self._input = np.zeros(self._in.size)
         self._output = np.zeros(OUTPUT.size)
         self._buffer, self._evaluate = _evaluator(
@@ -120,23 +126,23 @@ class OnlineEstimator:
 
     @property
     def state(self) -> np.ndarray:
-        """A copy of the flat state vector (layout ``STATE``)."""
+        """A copy of the flat state vector (layout ``state_layout(nq)``)."""
         return self._state.copy()
 
     @property
     def n_accepted(self) -> int:
         """Samples used by the filter."""
-        return int(self._state[STATE.n_accepted])
+        return int(self._state[self._st.n_accepted])
 
     @property
     def n_rejected(self) -> int:
         """Samples rejected by the innovation gate."""
-        return int(self._state[STATE.n_rejected])
+        return int(self._state[self._st.n_rejected])
 
     @property
     def n_flagged(self) -> int:
         """Samples flagged as bad input (nothing of them was used)."""
-        return int(self._state[STATE.n_flagged])
+        return int(self._state[self._st.n_flagged])
 
     @property
     def estimate(self) -> PayloadEstimate:

@@ -3,8 +3,11 @@
 The online step function (:mod:`estimator.online_step`) takes and returns
 flat vectors so that it can become an FMU. Their layouts are tables below:
 each block has a name, a size (``"nq"``: one entry per joint, in the arm's
-joint order) and a meaning with its unit. :class:`Layout` turns a table into
-named indices: ``STATE.pi`` is ``slice(0, 4)``, ``STATE.t_last`` the int 22.
+joint order; ``"4·nq"``: four per joint) and a meaning with its unit.
+:class:`Layout` turns a table into named indices: for ``st =
+state_layout(nq)``, ``st.pi`` is ``slice(0, 4)``, ``st.t_last`` the int 22.
+The state's per-joint blocks come last, so that every scalar's index is the
+same for any number of joints.
 """
 
 from __future__ import annotations
@@ -59,16 +62,24 @@ def event_names(bits: int) -> tuple[str, ...]:
     return tuple(name for bit, name in EVENT_NAMES.items() if bits & bit)
 
 
+def _size(size, nq: int) -> int:
+    """A block's size: an int as it is, ``"nq"`` → nq, ``"k·nq"`` → k·nq."""
+    if isinstance(size, str):
+        return int(size.removesuffix("nq").rstrip("·") or 1) * nq
+    return size
+
+
 class Layout:
     """Named blocks of a flat vector, laid out one after another.
 
     Each block becomes an attribute: an int for a block of size one, a slice
-    otherwise; ``size`` is the vector's length and ``blocks`` the table.
+    otherwise; ``size`` is the vector's length and ``blocks`` the table. A
+    size is an int, ``"nq"`` or ``"k·nq"`` (k entries per joint).
     """
 
     def __init__(self, name: str, blocks, nq: int = 0) -> None:
         self.name = name
-        self.blocks = tuple((b, nq if s == "nq" else s, doc) for b, s, doc in blocks)
+        self.blocks = tuple((b, _size(s, nq), doc) for b, s, doc in blocks)
         at = 0
         for block, size, _ in self.blocks:
             setattr(self, block, at if size == 1 else slice(at, at + size))
@@ -107,6 +118,15 @@ STATE_BLOCKS = (
     ("settled", 1, "settled flag (0/1)"),
     ("t_change", 1, "time of the last change [s], NaN before one"),
     ("residual_rms", 1, "RMS of y − H π4 after the last processed sample [N·m]"),
+    ("draw_samples", 1, "accepted samples since the friction bias's last re-draw"),
+    (
+        "cross_covariance",
+        "4·nq",
+        "C = Cov(π4, b), b the friction bias, 4×nq row-major [kg·N·m; kg·m·N·m]",
+    ),
+    ("q_ref", "nq", "joint angles where the current friction bias was drawn [rad]"),
+    ("draw_torque", "nq", "mean payload torque y over those samples [N·m]"),
+    ("draw_regressor", "4·nq", "mean H over them, nq×4 row-major [m²/s², m/s²]"),
 )
 
 #: ``output``: the estimate after the step. θ = (m, cx, cy, cz), c = m·c/m.
@@ -161,12 +181,17 @@ PARAM_BLOCKS = (
     ("invalid_count", 1, "bad samples in a row to lose validity"),
     ("identifiable_ratio", 1, "variance / prior variance below which determined"),
     ("com_min_mass", 1, "mass below which c is NaN [kg]"),
+    ("friction_decorrelation", 1, "joint motion re-drawing the friction bias [rad]"),
     ("prior", 4, "π4 before any sample"),
     ("prior_std", 4, "std of the prior, also the reset covariance's"),
 )
 
-STATE = Layout("state", STATE_BLOCKS)
 OUTPUT = Layout("output", OUTPUT_BLOCKS)
+
+
+def state_layout(nq: int) -> Layout:
+    """Layout of ``state`` for an arm of nq joints (size 10·nq + 36)."""
+    return Layout("state", STATE_BLOCKS, nq)
 
 
 def input_layout(nq: int) -> Layout:
@@ -175,16 +200,19 @@ def input_layout(nq: int) -> Layout:
 
 
 def param_layout(nq: int) -> Layout:
-    """Layout of ``params`` for an arm of nq joints (size 6·nq + 21)."""
+    """Layout of ``params`` for an arm of nq joints (size 6·nq + 22)."""
     return Layout("params", PARAM_BLOCKS, nq)
 
 
 def initial_state(params, nq: int) -> np.ndarray:
-    """The state before any sample: π4 = prior, P = diag(prior_std²)."""
-    lay = param_layout(nq)
+    """The state before any sample: π4 = prior, P = diag(prior_std²), C = 0.
+
+    ``q_ref`` is 0 until the first sample sets it (``started`` = 0 tells).
+    """
+    lay, st = param_layout(nq), state_layout(nq)
     params = np.asarray(params, dtype=float).reshape(-1)
-    state = np.zeros(STATE.size)
-    state[STATE.pi] = params[lay.prior]
-    state[STATE.covariance] = np.diag(params[lay.prior_std] ** 2).reshape(-1)
-    state[STATE.t_change] = state[STATE.residual_rms] = np.nan
+    state = np.zeros(st.size)
+    state[st.pi] = params[lay.prior]
+    state[st.covariance] = np.diag(params[lay.prior_std] ** 2).reshape(-1)
+    state[st.t_change] = state[st.residual_rms] = np.nan
     return state

@@ -7,36 +7,52 @@ with χ² innovation gating, CUSUM change detection and valid/settled flags.
 It calls the arm's CasADi twin symbolically, so :class:`OnlineEstimator` and
 an exported FMU run the same arithmetic; there is no Python logic inside.
 
-Measurement, per sample: ``y = τ_cal − τ_arm(q, v, a, base) = Y[:, :4] π4 + ε``
-with ``τ_cal = direction·gain·reading + offset`` per joint and Y the twin's
-regressor. The inertia columns Y[:, 4:10] are neglected: they carry the
-payload's own rotational inertia, which a gripped object small against the
-arm's lever barely shows and which static poses do not excite at all.
-``R = diag(σ_j² + friction_j²/3)``: the Coulomb band ±friction enters as a
-uniform bounded bias (variance f²/3), so a servo stuck anywhere inside its
-band is within the noise the filter assumes instead of being an outlier it
-believes it has averaged away. (The filter still treats that bias as white
-noise, so over many samples at one pose its std does shrink below the bias's
-effect; a consider-state filter would be the next step.)
+Measurement, per sample: ``y = τ_cal − τ_arm(q, v, a, base) = H π4 + b + ε``
+with ``τ_cal = direction·gain·reading + offset`` per joint and H the twin's
+regressor's first four columns (the inertia columns, the payload's own
+rotational inertia, are neglected: small against the arm's lever, and static
+poses do not excite them). ε ~ N(0, Rσ), ``Rσ = diag(σ_j²)`` [N·m²], is
+white. b (nq) is gear friction: while the arm holds still a reading sits
+somewhere in its Coulomb band ±friction_j [N·m] and *stays* there, a bias of
+prior covariance ``B = diag(friction_j²/3)`` (uniform in the band) that no
+number of samples averages away. It is a Schmidt–Kalman *consider* state:
+never estimated (b̂ = 0), but ``C = Cov(π4 error, b)`` (4×nq) is kept::
+
+    S = H P Hᵀ + H C + Cᵀ Hᵀ + B + Rσ       K = (P Hᵀ + C) S⁻¹
+    π4 += K ν    P ← P − K (H P + Cᵀ)    C ← C − K (H C + B)
+
+(P by the Joseph form of that update: equal for this K, PSD for any K.) So
+P, the reported covariance, includes what the bias can do to π4, and at one
+pose its mass variance stops at that floor instead of shrinking as 1/n. A
+servo re-seats when its joint moves, its stuck value then a new draw
+independent of the old: once any ``|q_j − q_ref_j| > friction_decorrelation``,
+C ← 0 (exact for an independent draw) and q_ref ← q, so poses visited in
+turn average the friction out. With friction 0, C stays 0: a plain KF.
 
 Per step: bad input (event table in :mod:`estimator.online_layout`, which
 also lays out the four flat vectors) leaves the state as it was but for the
 flagged counter. Otherwise predict ``P += Q·dt`` (each variance capped at the
-prior's, by a congruence D P D that keeps P positive semi-definite, so the
-never-observed offset along the joint axes does not grow without bound);
-innovation ν, ``S = H P Hᵀ + R``, ``NIS = νᵀ S⁻¹ ν``, test ratio NIS/gate.
-A two-sided CUSUM runs on z, the mass correction that a filter reset to
-P0 would draw from this sample alone, normalised by its spread under "no
-change" (N(0, 1) while the model holds; the offset is free in it, so a slip
-of the object in the gripper does not look like a grasp), z clipped to
-±clip so a single outlier adds at most clip − drift (< threshold)
-and a real change, gated at first, fires after a few samples. On a fire, or
-after ``reject_reset`` consecutive gated samples (a change invisible in the
-mass direction), P ← P0 and π4 keeps its value; the same sample is then
-tested and used with P0, pulling π4 to the new load. The label is the sign of
-the CUSUM that fired: up = "grasp", down = "release"; a reset by a run of
-rejections alone is only a "change". A sample whose test ratio exceeds 1 is
-gated: π4 untouched, P predicted (time has passed), counted.
+prior's by a congruence D P D, C ← D C, which keeps the joint covariance of
+(π4, b) PSD, so the never-observed offset along the joint axes stays
+bounded); re-draw the bias if the arm moved (the first sample sets q_ref);
+innovation ν, S as above (a reading inside the band is no outlier),
+``NIS = νᵀ S⁻¹ ν``, test ratio NIS/gate. A two-sided CUSUM runs on z, the
+mass correction that a filter reset to P0 would draw from this sample alone,
+normalised by its spread under "no change" (N(0, 1) while the model holds;
+the offset is free in it, so a slip of the object in the gripper does not
+look like a grasp). Its innovation is ν with S on a bias draw's first sample;
+from the second on, a considered bias would make ν the same b every sample
+and the CUSUM would sum it into a false alarm, so it is the friction-free
+difference of the reading from the draw's mean (:func:`_change_signal`). z is
+clipped to ±clip, so a single outlier adds at most clip − drift
+(< threshold) and a real change, gated at first, fires after a few samples.
+On a fire, or after ``reject_reset`` consecutive gated samples (a change
+invisible in the mass direction), P ← P0, C ← 0 and π4 keeps its value; the
+same sample is then tested and used with P0, pulling π4 to the new load.
+The label is the sign of the CUSUM that fired: up = "grasp", down =
+"release"; a reset by a run of rejections alone is only a "change". A sample
+whose test ratio exceeds 1 is gated: π4 untouched, P predicted (time has
+passed), counted.
 
 Outputs are computed from ``state_next`` alone (except the per-sample test
 ratio, NIS, z and events), so a flagged sample reports the previous estimate.
@@ -58,9 +74,9 @@ from .online_layout import (
     EVENT_SATURATED,
     EVENT_TIME,
     OUTPUT,
-    STATE,
     input_layout,
     param_layout,
+    state_layout,
 )
 
 STEP_NAME = "skyscale_online_step"
@@ -69,17 +85,43 @@ STEP_NAME = "skyscale_online_step"
 QUATERNION_TOLERANCE = 1e-3
 
 
-def _kalman(cov, h, r, nu):
-    """Innovation covariance S, gain K and NIS for a prior covariance ``cov``."""
-    s = h @ cov @ h.T + r
+def _kalman(cov, cross, h, noise, nu):
+    """Consider filter: S, the gain K of π4 and the NIS.
+
+    ``cov`` = P (4×4), ``cross`` = C (4×nq), ``noise`` = B + Rσ (nq×nq).
+    """
+    hc = h @ cross
+    s = h @ cov @ h.T + hc + hc.T + noise
     s_inv = ca.inv(s)
-    return s, cov @ h.T @ s_inv, nu.T @ s_inv @ nu
+    return s, (cov @ h.T + cross) @ s_inv, nu.T @ s_inv @ nu
+
+
+def _change_signal(draw, y, h, x, cov, nu, s_pred, sigma2):
+    """The innovation the CUSUM sees, and its covariance under "no change".
+
+    Without friction, or on a draw's first sample: ν and S. A considered
+    bias makes ν persistent for as long as it does not re-draw (ν ≈ the
+    same b every sample), which a CUSUM would sum into a false alarm; so
+    from a draw's second sample on it is the reading minus the draw's mean
+    reading ȳ, friction-free since b is constant between re-draws:
+    ``d = y − ȳ − (H − H̄) π̂ = (H − H̄) e + ε − ε̄`` (H̄ the draw's mean H, e
+    the error of π̂), of covariance ``(H − H̄) P (H − H̄)ᵀ + Rσ (1 + 1/n)``
+    after n samples: independent from sample to sample (recursive
+    residuals), and (H − H̄) keeps a moving base or a slow arm honest.
+    ``draw`` = (n, ȳ, H̄, 1 if any friction is declared).
+    """
+    n_draw, y_bar, h_bar, considered = draw
+    dh = h - h_bar
+    d = y - y_bar - dh @ x
+    d_cov = dh @ cov @ dh.T + sigma2 * (1.0 + 1.0 / ca.fmax(n_draw, 1.0))
+    use = considered * (n_draw >= 1)
+    return ca.if_else(use, d, nu), ca.if_else(use, d_cov, s_pred)
 
 
 def build_step_function(arm) -> ca.Function:
     """Build ``skyscale_online_step`` for an :class:`~dynamics.ArmModel`."""
     twin, nq = arm.casadi_twin(), arm.nq
-    lay_in, lay_p, st = input_layout(nq), param_layout(nq), STATE
+    lay_in, lay_p, st = input_layout(nq), param_layout(nq), state_layout(nq)
     state = ca.SX.sym("state", st.size)
     inp = ca.SX.sym("input", lay_in.size)
     par = ca.SX.sym("params", lay_p.size)
@@ -102,10 +144,13 @@ def build_step_function(arm) -> ca.Function:
     tau_arm = twin.torques(q, v, a, base, ca.DM.zeros(10))[0]
     h = twin.regressor(q, v, a, base)[0][:, :4]
     y = tau_cal + par[lay_p.offset] - tau_arm  # payload's torques [N·m]
-    r = ca.diag(par[lay_p.noise_std] ** 2 + par[lay_p.friction] ** 2 / 3.0)
+    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0)  # B [N·m²]
+    sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
+    noise = bias + sigma2
     # -- predict: random walk, each variance capped at the prior's
     x = state[st.pi]
     cov = ca.reshape(state[st.covariance], 4, 4).T
+    cross = ca.reshape(state[st.cross_covariance], nq, 4).T
     p0 = ca.diag(par[lay_p.prior_std] ** 2)
     dt = ca.if_else(started, ca.fmax(safe[lay_in.t] - t_last, 0.0), 0.0)
     rates = ca.vertcat(
@@ -113,16 +158,25 @@ def build_step_function(arm) -> ca.Function:
     )
     cov = cov + ca.diag(rates**2) * dt
     scale = ca.diag(ca.fmin(1.0, ca.sqrt(ca.diag(p0) / ca.diag(cov))))
-    cov = scale @ cov @ scale
+    cov, cross = scale @ cov @ scale, scale @ cross
+    # -- the bias re-draws once a joint has moved; the first sample sets q_ref
+    q_ref = state[st.q_ref]
+    moved = ca.mmax(ca.fabs(q - q_ref) > par[lay_p.friction_decorrelation])
+    redraw = ca.fmax(1 - started, moved)
+    cross = ca.if_else(redraw, ca.DM.zeros(4, nq), cross)
+    q_ref = ca.if_else(redraw, q, q_ref)
     # -- change detection: z is the mass correction a fresh filter (P0) would
     # draw from this sample alone, over its spread if nothing has changed
-    # (ν ~ N(0, S)); the offset is free in it, so a slip of the object in the
-    # gripper barely moves z while a grasp pins it at the clip.
     nu = y - h @ x
-    s_pred, gain_pred, nis_pred = _kalman(cov, h, r, nu)
-    _, gain_0, nis_0 = _kalman(p0, h, r, nu)
-    spread = (gain_0 @ s_pred @ gain_0.T)[0, 0]  # [kg²]
-    z = ca.if_else(spread > 1e-300, (gain_0 @ nu)[0] / ca.sqrt(spread), 0.0)
+    s_pred, gain_pred, nis_pred = _kalman(cov, cross, h, noise, nu)
+    _, gain_0, nis_0 = _kalman(p0, ca.DM.zeros(4, nq), h, noise, nu)
+    n_draw = state[st.draw_samples] * (1 - redraw)
+    y_bar = state[st.draw_torque]
+    h_bar = ca.reshape(state[st.draw_regressor], 4, nq).T
+    draw = (n_draw, y_bar, h_bar, ca.mmax(par[lay_p.friction]) > 0)
+    signal, signal_cov = _change_signal(draw, y, h, x, cov, nu, s_pred, sigma2)
+    spread = (gain_0 @ signal_cov @ gain_0.T)[0, 0]  # [kg²]
+    z = ca.if_else(spread > 1e-300, (gain_0 @ signal)[0] / ca.sqrt(spread), 0.0)
     gate = par[lay_p.gate]
     clip, drift = par[lay_p.cusum_clip], par[lay_p.cusum_drift]
     z_clipped = ca.fmin(ca.fmax(z, -clip), clip)
@@ -132,16 +186,25 @@ def build_step_function(arm) -> ca.Function:
     fired_up = (up > par[lay_p.cusum_threshold]) * (up >= down)
     fired_down = (down > par[lay_p.cusum_threshold]) * (down > up)
     change = ca.fmax(ca.fmax(fired_up, fired_down), run >= par[lay_p.reject_reset])
-    # -- update with P0 after a change (same sample), else with the prediction
+    # -- update with P0, C = 0 after a change (same sample), else predicted
     cov = ca.if_else(change, p0, cov)
+    cross = ca.if_else(change, ca.DM.zeros(4, nq), cross)
     gain = ca.if_else(change, gain_0, gain_pred)
     nis = ca.if_else(change, nis_0, nis_pred)
     test_ratio = nis / gate
     accepted = test_ratio <= 1.0
+    # Joseph form of P − K (H P + Cᵀ): e' = (I − K H) e − K b − K ε, so P
+    # stays PSD for any K; C − K (H C + B) = (I − K H) C − K B
     ikh = ca.DM.eye(4) - gain @ h
-    cov_upd = ikh @ cov @ ikh.T + gain @ r @ gain.T  # Joseph form: stays PSD
+    mixed = ikh @ cross @ gain.T
+    cov_upd = ikh @ cov @ ikh.T - mixed - mixed.T + gain @ noise @ gain.T
     cov = ca.if_else(accepted, 0.5 * (cov_upd + cov_upd.T), cov)
+    cross = ca.if_else(accepted, ikh @ cross - gain @ bias, cross)
     x = ca.if_else(accepted, x + gain @ nu, x)
+    # -- the draw's mean y and H over its accepted samples (a change restarts)
+    n_draw = n_draw * (1 - change)
+    weight = accepted / (n_draw + 1.0)
+    y_bar, h_bar = y_bar + weight * (y - y_bar), h_bar + weight * (h - h_bar)
     residual = y - h @ x
     # -- valid (hysteresis) and settled (latched since the last change)
     var_m = cov[0, 0]
@@ -161,6 +224,10 @@ def build_step_function(arm) -> ca.Function:
     )
     new = ca.SX(state)
     new[st.pi], new[st.covariance] = x, ca.reshape(cov.T, 16, 1)
+    new[st.cross_covariance] = ca.reshape(cross.T, 4 * nq, 1)
+    new[st.q_ref], new[st.draw_samples] = q_ref, n_draw + accepted
+    new[st.draw_torque] = y_bar
+    new[st.draw_regressor] = ca.reshape(h_bar.T, 4 * nq, 1)
     new[st.cusum_up], new[st.cusum_down] = up * (1 - change), down * (1 - change)
     new[st.t_last], new[st.started] = safe[lay_in.t], 1.0
     new[st.n_accepted] = state[st.n_accepted] + accepted
@@ -189,7 +256,7 @@ def build_step_function(arm) -> ca.Function:
     )
     nan = ca.DM.nan(1)
     per_sample = [ca.if_else(flagged, nan, e) for e in (test_ratio, nis, z)]
-    output = _output(state_next, par, lay_p, per_sample, events)
+    output = _output(state_next, par, lay_p, st, per_sample, events)
     return ca.Function(
         STEP_NAME,
         [state, inp, par],
@@ -199,9 +266,8 @@ def build_step_function(arm) -> ca.Function:
     )
 
 
-def _output(state, par, lay_p, per_sample, events) -> ca.SX:
+def _output(state, par, lay_p, st, per_sample, events) -> ca.SX:
     """The output vector from ``state_next``, in ``OUTPUT_BLOCKS`` order."""
-    st = STATE
     pi, cov = state[st.pi], ca.reshape(state[st.covariance], 4, 4).T
     known = ca.diag(cov) < par[lay_p.identifiable_ratio] * par[lay_p.prior_std] ** 2
     m = pi[0]

@@ -54,6 +54,12 @@ class OnlineTuning:
         identifiable_ratio: A component is determined when its variance has
             fallen below this fraction of the prior's (std ten times smaller).
         com_min_mass: Below this mass [kg] (or 3σ of it) c = m·c/m is NaN.
+        friction_decorrelation: Joint motion [rad] after which a servo's
+            stuck friction is a new, independent draw (the filter's C ← 0):
+            0.02 rad (1.1°) is 13 ticks of a 4096-count encoder (MX-28) and 4
+            of the AX-18A's 1024 over 300°: well above ±1-tick jitter, so an
+            arm holding still never re-draws, and enough travel for the gear
+            to re-seat.
         prior: π4 before any sample: (m [kg], m·cx, m·cy, m·cz [kg·m]).
         prior_std: Its std: 0.5 kg covers the paper's arm's 0.45 kg limit;
             0.05 kg·m a 0.45 kg load 11 cm off the tool frame.
@@ -72,6 +78,7 @@ class OnlineTuning:
     invalid_count: int = 3
     identifiable_ratio: float = 0.01
     com_min_mass: float = 0.02
+    friction_decorrelation: float = 0.02
     prior: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     prior_std: tuple[float, float, float, float] = (0.5, 0.05, 0.05, 0.05)
 
@@ -98,7 +105,8 @@ def step_parameters(
         calibration: Joint name → :class:`ServoCalibration` (or a
             :class:`CalibrationResult`); missing joints get the identity
             (gain 1, offset 0, friction 0, direction +1).
-        noise_std: Torque noise σ, scalar or (nq,) [N·m], > 0.
+        noise_std: White torque noise σ, scalar or (nq,) [N·m], > 0; the
+            calibration's friction band is a separate, considered bias.
         saturation: (nq,) reading limits [N·m], or None for +inf (no check).
         tuning: An :class:`OnlineTuning`; None for the defaults.
 

@@ -146,3 +146,28 @@ def identifiable_mask(
     leak = np.linalg.norm(null, axis=0) if null.size else np.zeros(scaled.shape[1])
     mask[np.flatnonzero(live)] = leak < 1e-6
     return mask, rank
+
+
+def marginal_covariance(
+    info: np.ndarray, rtol: float = 1e-7
+) -> tuple[np.ndarray, float]:
+    """Pseudo-inverse of an information matrix, and its condition number.
+
+    Columns are scaled to unit diagonal first (the parameters have different
+    units); directions with eigenvalues below ``rtol²`` × the largest (the
+    null space :func:`identifiable_mask` uses) are left out. The entries of
+    identifiable components are then their *marginal* covariance: the null
+    directions are orthogonal to them.
+    """
+    diag = np.diag(info).copy()
+    live = diag > 0.0
+    cov = np.zeros_like(info)
+    if not live.any():
+        return cov, float("inf")
+    scale = np.sqrt(diag[live])
+    scaled = info[np.ix_(live, live)] / np.outer(scale, scale)
+    eig = np.linalg.eigvalsh(scaled)
+    kept = eig[eig > rtol**2 * eig[-1]]
+    pinv = np.linalg.pinv(scaled, rcond=rtol**2, hermitian=True)
+    cov[np.ix_(live, live)] = pinv / np.outer(scale, scale)
+    return cov, float(kept[-1] / kept[0])

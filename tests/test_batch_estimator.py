@@ -212,3 +212,36 @@ def test_friction_held_per_pose_is_reported_honestly(arm):
     white_only = BatchEstimator(arm, noise_std=np.sqrt(sigma**2 + friction**2 / 3))
     naive = white_only.fit(Recording(clean.t, clean.q, clean.tau)).mass_std
     assert naive < 0.5 * observed
+
+
+def test_known_centre_of_mass_makes_a_single_pose_enough(arm):
+    # POS(0, 90): joint 1 at zero, the two joints see the same lever, so mass
+    # and offset along the link cannot be told apart ...
+    rec = static_recording(
+        arm, [(0, 90)], Payload(0.273), noise_std=0.002, rng=np.random.default_rng(12)
+    )
+    free = BatchEstimator(arm, noise_std=0.002).fit(rec)
+    assert not free.identifiable[0] and np.isnan(free.mass)
+    # ... unless the object is known to sit on the grasp point, as the paper's
+    centred = BatchEstimator(
+        arm, noise_std=0.002, com_bounds=((-0.1, 0.1), (0, 0), (0, 0))
+    )
+    est = centred.fit(rec)
+    assert est.valid and est.identifiable[0]
+    assert est.mass == pytest.approx(0.273, abs=4 * est.mass_std)
+    assert est.com[2] == 0.0 and est.com_std[2] == 0.0
+
+
+def test_ill_conditioned_mass_is_not_valid(arm):
+    # joint 1 sagged 0.2° off zero: the mass is formally identifiable from a
+    # 0.26 mm lever, but its std is kilograms — not an estimate to use
+    rec = static_recording(
+        arm,
+        [(-0.2, 90)],
+        Payload(0.273),
+        noise_std=0.002,
+        rng=np.random.default_rng(13),
+    )
+    est = BatchEstimator(arm, noise_std=0.002).fit(rec)
+    assert not est.valid
+    assert not est.mass_std < 0.05
