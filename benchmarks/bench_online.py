@@ -27,7 +27,7 @@ import numpy as np
 
 from dynamics import ArmModel, BaseMotion, Payload
 from estimator.online_estimator import OnlineEstimator
-from estimator.online_layout import STATE, input_layout
+from estimator.online_layout import input_layout
 
 _DRIVER = r"""
 #include <stdio.h>
@@ -83,7 +83,7 @@ def _c_step_us(est: OnlineEstimator, sample, batches: int, calls: int) -> float 
         gen.add(est.step_function)
         gen.generate(tmp + "/")
         defines = {
-            "STATE_SIZE": STATE.size,
+            "STATE_SIZE": est.state.size,
             "OUT_SIZE": est.step_function.size1_out(1),
             "INPUT_SIZE": sample.size,
             "PARAM_SIZE": est.params.size,
@@ -167,7 +167,7 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
 
     figures["raw step, DM arguments"] = _median_us(raw_dm, batches, calls)
     buffer, evaluate = fn.buffer()
-    arrays = (est.state, sample, np.array(est.params), np.zeros(STATE.size))
+    arrays = (est.state, sample, np.array(est.params), np.zeros(est.state.size))
     for i, array in enumerate(arrays[:3]):
         buffer.set_arg(i, memoryview(array))
     out = np.zeros(fn.size1_out(1))

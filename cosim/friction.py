@@ -28,7 +28,8 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
         stiction: Break-away friction per joint (nq,) [N·m], ≥ coulomb.
 
     Returns:
-        (friction torque (nq,) [N·m], velocities after the step (nq,) [rad/s]).
+        (friction torque (nq,) [N·m], velocities after the step (nq,)
+        [rad/s], which joints friction holds at rest (nq,) bool).
     """
     inverse = np.linalg.inv(mass)
     free = v + dt * (inverse @ force)  # velocities with no friction
@@ -57,4 +58,4 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
     # a sliding joint that friction would push through zero stops instead
     crossed = (np.abs(v) >= REST_SPEED) & (v * v_next < 0)
     v_next[crossed] = 0.0
-    return friction, v_next
+    return friction, v_next, stuck

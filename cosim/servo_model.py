@@ -132,12 +132,16 @@ class ServoModel:
 
 def mx28(**overrides) -> ServoModel:
     """The MX-28 at joint 1, tuned to the paper (see :mod:`cosim.fidelity`)."""
+    # torque_gain, load_offset and coulomb were fitted once (Nelder–Mead over
+    # both servos) so that PaperEstimator on simulated series A at POS(0, 90)
+    # gives Table I's running averages: see cosim.fidelity
     params = dict(
         spec=MX28,
         controller="pid",
-        torque_gain=2.4,
-        coulomb=0.04,
-        stiction=0.052,
+        torque_gain=2.525,
+        load_offset=17.53,
+        coulomb=0.0206,
+        stiction=1.3 * 0.0206,  # break-away assumed 30 % above sliding
         viscous=0.01,
         rotor_inertia=193**2 * 1.0e-7,
         no_load_speed=55 * 2 * np.pi / 60,
@@ -149,12 +153,14 @@ def mx28(**overrides) -> ServoModel:
 
 def ax18a(**overrides) -> ServoModel:
     """The AX-18A at joint 2, tuned to the paper (see :mod:`cosim.fidelity`)."""
+    # fitted together with the MX-28's (see mx28)
     params = dict(
         spec=AX18A,
         controller="compliance",
-        torque_gain=1.65,
-        coulomb=0.02,
-        stiction=0.026,
+        torque_gain=1.788,
+        load_offset=-2.065,
+        coulomb=0.0147,
+        stiction=1.3 * 0.0147,
         viscous=0.005,
         rotor_inertia=254**2 * 0.5e-7,
         no_load_speed=97 * 2 * np.pi / 60,

@@ -47,7 +47,8 @@ def simulate(
     attitude estimate report); ``recording.truth`` holds ``mass`` (N,) [kg],
     ``com`` (N, 3) [m, tool frame], ``tau`` (N, nq) [N·m] the torque the
     servos really apply to the joints (motor less gear friction), ``q`` (N,
-    nq) [rad] the true joint angles and ``stage`` (N,) the stage index.
+    nq) [rad] the true joint angles, ``stuck`` (N, nq) 1 where friction
+    holds a joint at rest, and ``stage`` (N,) the stage index.
 
     Args:
         scenario: What happens (:mod:`cosim.scenarios`).
@@ -98,7 +99,8 @@ def simulate(
     stage_index = -1
     n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
     read_times = np.arange(n_reads) / scenario.rate
-    rows = {key: [] for key in ("ticks", "load", "tau", "q", "base", "stage")}
+    keys = ("ticks", "load", "tau", "q", "stuck", "base", "stage")
+    rows = {key: [] for key in keys}
     next_read = 0
     n_steps = int(np.ceil((scenario.duration + scenario.settle) / step))
     for i in range(n_steps + 1):
@@ -117,23 +119,24 @@ def simulate(
         duty = controller.duty(goals[k], ticks, step)
         motor = controller.motor_torque(duty, v)
         mass, rhs = plant.dynamics(q, v, base)
-        friction, v_next = friction_step(
+        friction, v_next, held = friction_step(
             mass, rhs + motor - viscous * v, v, step, coulomb, stiction
         )
         history.append(
-            (t, ticks, duty, motor + friction - viscous * v, q.copy(), base, k)
+            (t, ticks, duty, motor + friction - viscous * v, q.copy(), held, base, k)
         )
         while next_read < n_reads and t + 1e-12 >= read_times[next_read]:
             old = history[0] if latency > 0 else history[-1]
             for entry in history:
                 if entry[0] <= t - latency + 1e-12:
                     old = entry
-            _, r_ticks, r_duty, _, _, _, _ = old
+            _, r_ticks, r_duty, _, _, _, _, _ = old
             rows["ticks"].append(r_ticks)
             rows["load"].append(_load_register(r_duty, rng, servos))
-            _, _, _, applied, q_true, b, kk = history[-1]
+            _, _, _, applied, q_true, stuck, b, kk = history[-1]
             rows["tau"].append(applied)
             rows["q"].append(q_true)
+            rows["stuck"].append(stuck)
             rows["base"].append(b.motion().as_vector())
             rows["stage"].append(kk)
             next_read += 1
@@ -147,6 +150,7 @@ def simulate(
         "com": coms,
         "tau": np.array(rows["tau"]),
         "q": np.array(rows["q"]),
+        "stuck": np.array(rows["stuck"], dtype=float),
         "stage": stage_of.astype(float),
     }
     return Recording.from_raw(

@@ -18,8 +18,8 @@ from .payload_model import (
     marginal_covariance,
     parameter_jacobian,
     point_mass_parameters,
-    pose_groups,
     regression_data,
+    static_segments,
 )
 from .recording import Recording
 
@@ -308,7 +308,7 @@ class BatchEstimator:
             return np.zeros((sens.shape[2], sens.shape[2]))
         band = friction**2 / 3  # [N²·m²]
         weighted = sens / (sigma**2)[None, :, None]  # W J_k
-        groups = pose_groups(q)
+        groups = static_segments(q)
         term = np.zeros((sens.shape[2], sens.shape[2]))
         for g in np.unique(groups):
             gain = weighted[groups == g].sum(axis=0)  # (nq, p)

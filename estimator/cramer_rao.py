@@ -27,6 +27,7 @@ def cramer_rao_bound(
     recording: Recording,
     noise_std: float | Sequence[float],
     payload: Payload | None = None,
+    fixed: Sequence[bool] = (False, False, False, False),
 ) -> np.ndarray:
     """Lower bound on the covariance of any unbiased estimate of θ = (m, c).
 
@@ -41,6 +42,8 @@ def cramer_rao_bound(
         noise_std: Torque noise per joint [N·m] (scalar or (nq,)).
         payload: The true payload; default: the recording's ``truth``
             (mean mass and centre of mass).
+        fixed: Components known beforehand (m, cx, cy, cz): the bound is then
+            the one of the others given these (zero rows and columns).
 
     Returns:
         4×4 bound over (m [kg], cx, cy, cz [m]); rows and columns of
@@ -51,6 +54,8 @@ def cramer_rao_bound(
     if not (sigma > 0).all():
         raise ValueError(f"noise_std must be > 0, got {noise_std!r}")
     sens = regression_data(arm, recording).sensitivity(theta) / sigma[None, :, None]
+    known = np.asarray(fixed, dtype=bool).reshape(4)
+    sens[:, :, known] = 0.0
     stacked = sens.reshape(-1, 4)
     mask, _ = identifiable_mask(stacked)
     if theta[0] <= 0.0:
@@ -58,4 +63,6 @@ def cramer_rao_bound(
     bound, _ = marginal_covariance(stacked.T @ stacked)
     bound[~mask, :] = np.nan
     bound[:, ~mask] = np.nan
+    bound[known, :] = 0.0
+    bound[:, known] = 0.0
     return bound

@@ -3,7 +3,7 @@
 A thin Python wrapper around ``skyscale_online_step``
 (:mod:`estimator.online_step`): it packs the parameters once, keeps the state
 in a numpy buffer bound to a CasADi ``FunctionBuffer`` (argument conversion to
-``DM`` costs about 15 µs a call, the whole step about 6 µs), and turns each
+``DM`` costs about 25 µs a call, the whole step about 9 µs), and turns each
 output vector into a :class:`PayloadEstimate`. All arithmetic is the
 function's.
 """

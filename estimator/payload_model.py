@@ -110,12 +110,33 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     return RegressionData(regressor, arm_torque, np.asarray(recording.tau))
 
 
-#: Joint angles closer than this are one pose [rad].
-POSE_RESOLUTION = 1e-3
+#: How far the joints may move and still be at one pose [rad]: a few
+#: encoder ticks (an AX-18A's tick is 0.005 rad), so that a servo hunting
+#: around its goal stays one pose, while a move of the arm starts another.
+POSE_RESOLUTION = 0.02
+
+
+def static_segments(q: np.ndarray, *keys: np.ndarray) -> np.ndarray:
+    """A label per sample (N,): a new one whenever the arm leaves its pose.
+
+    Samples are taken in order; a segment ends when any joint is more than
+    :data:`POSE_RESOLUTION` from where the segment began, or any of ``keys``
+    (e.g. the known load, the run) changes.
+    """
+    labels = np.zeros(len(q), dtype=int)
+    start = 0
+    for k in range(1, len(q)):
+        moved = np.abs(q[k] - q[start]).max() > POSE_RESOLUTION
+        if moved or any(key[k] != key[k - 1] for key in keys):
+            start = k
+            labels[k] = labels[k - 1] + 1
+        else:
+            labels[k] = labels[k - 1]
+    return labels
 
 
 def pose_groups(q: np.ndarray) -> np.ndarray:
-    """A label per sample (N,), equal for samples at the same pose (q (N, nq) [rad])."""
+    """A label per row of q (N, nq) [rad], equal for rows at the same pose."""
     return np.unique(np.round(q / POSE_RESOLUTION), axis=0, return_inverse=True)[
         1
     ].reshape(-1)

@@ -33,9 +33,9 @@ def arm() -> ArmModel:
 def _servo_run(arm, mass, rng, poses=POSES, samples=100, noise=1e-4) -> Recording:
     clean = static_recording(arm, poses, Payload(mass), samples_per_pose=samples)
     band = np.array([cal.friction for cal in TRUE])
-    stuck = (
-        rng.uniform(-1.0, 1.0, size=clean.tau.shape) * band
-    )  # where friction holds it
+    # friction holds each pose somewhere in its band, a new draw at each pose
+    segment = np.repeat(np.arange(len(poses)), samples)
+    stuck = rng.uniform(-1.0, 1.0, size=(len(poses), arm.nq))[segment] * band
     reading = np.column_stack(
         [TRUE[j].invert(clean.tau[:, j] - stuck[:, j]) for j in range(arm.nq)]
     )
@@ -50,23 +50,27 @@ def result(arm) -> CalibrationResult:
 
 
 def test_gain_offset_direction_and_friction_are_recovered(arm, result):
-    # 2000 samples per joint, the band's spread σ = F/√3: the gain's standard
-    # error is ~0.1 %, the offset's ~0.2 mN·m; tolerances are ~5 of those
+    # 20 segments (5 poses × 4 loads), each held at a uniform draw in ±F:
+    # over 30 seeds the gain's spread is ≈ 1 %, the offset's ≈ 5 mN·m
+    # (joint 1); the tolerances are about 3 of those
     for name, true in zip(arm.joint_names, TRUE, strict=True):
         fit = result.calibrations[name]
         assert fit.direction == true.direction
-        assert fit.gain == pytest.approx(true.gain, rel=0.01)
-        assert fit.offset == pytest.approx(true.offset, abs=0.002)
-        # the 99th percentile of a uniform band is 0.99 of its half-width
-        assert fit.friction == pytest.approx(true.friction, rel=0.05)
+        assert fit.gain == pytest.approx(true.gain, rel=0.035)
+        assert fit.offset == pytest.approx(true.offset, abs=0.015)
+        # the 99th percentile of 20 draws of |U(−F, F)| is ≈ their maximum,
+        # 20/21 F on average, rarely below 0.8 F
+        assert 0.8 * true.friction < fit.friction <= 1.05 * true.friction
+    # the jitter within a segment is the sample noise, in joint torque
+    np.testing.assert_allclose(result.noise_std, 1e-4 * np.array([2.4, 1.65]), rtol=0.1)
 
 
 def test_cross_validation_error_is_about_the_friction_spread(result):
     assert result.n_poses == len(POSES)
     # what is left at an unseen pose is the stuck friction, uniform in ±F:
-    # its RMS is F/√3
+    # its RMS is F/√3, from 20 draws (± 20 %) plus the refit's own error
     spread = np.array([cal.friction for cal in TRUE]) / np.sqrt(3)
-    np.testing.assert_allclose(result.cv_rms, spread, rtol=0.15)
+    np.testing.assert_allclose(result.cv_rms, spread, rtol=0.35)
     assert (result.cv_rms >= result.residual_rms * 0.99).all()
 
 

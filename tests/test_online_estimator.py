@@ -21,11 +21,11 @@ from estimator.online_layout import (
     EVENT_NONFINITE,
     EVENT_QUATERNION,
     OUTPUT,
-    STATE,
     event_names,
     initial_state,
     input_layout,
     param_layout,
+    state_layout,
 )
 from estimator.online_tuning import chi2_quantile
 from estimator.recording import Recording
@@ -36,6 +36,12 @@ SIGMA = 0.005  # [N·m] torque noise of the grasp, spike and false-alarm tests
 POS_45_45 = np.radians([45.0, 45.0])
 LOAD = 0.273  # [kg], the paper's series B object
 HOVER = BaseMotion.hover().as_vector()
+FRICTION = 0.03  # [N·m], inside the 0.02–0.09 N·m of Dynamixel-class servos
+
+
+def with_friction(arm, friction=FRICTION):
+    """A calibration declaring the same Coulomb band on every joint."""
+    return {name: ServoCalibration(friction=friction) for name in arm.joint_names}
 
 
 @pytest.fixture(scope="module")
@@ -219,8 +225,8 @@ def test_a_slip_is_a_change_but_not_a_grasp(arm):
 
 
 # ---------------------------------------------------------------- bad input
-def _warm(arm, **kwargs):
-    est = OnlineEstimator(arm, noise_std=SIGMA, **kwargs)
+def _warm(arm, calibration=None, **kwargs):
+    est = OnlineEstimator(arm, calibration, noise_std=SIGMA, **kwargs)
     t, q, tau = constant_run(arm, Payload(LOAD), 30, seed=5)
     return est, feed(est, t, q, tau)[-1], float(t[-1]), tau[-1]
 
@@ -283,8 +289,12 @@ def test_saturated_reading(arm):
     ids=["quaternion NaN", "acceleration inf", "quaternion not unit"],
 )
 def test_bad_base_vector_in_the_function(arm, base, bit):
-    # A BaseMotion cannot hold these: the FMU's raw input can.
-    est, before, t, tau = _warm(arm)
+    # A BaseMotion cannot hold these: the FMU's raw input can. Friction is
+    # declared so that C, q_ref and the draw's means are live and must stay.
+    est, before, t, tau = _warm(arm, with_friction(arm))
+    st = state_layout(arm.nq)
+    assert np.abs(est.state[st.cross_covariance]).max() > 1e-5
+    assert est.state[st.draw_samples] == 30
     lay = input_layout(arm.nq)
     x = np.zeros(lay.size)
     x[lay.t], x[lay.q], x[lay.tau], x[lay.base] = t + DT, POS_45_45, tau, base
@@ -293,7 +303,7 @@ def test_bad_base_vector_in_the_function(arm, base, bit):
         np.asarray(r).ravel() for r in est.step_function(state, x, est.params)
     )
     expected = state.copy()
-    expected[STATE.n_flagged] += 1
+    expected[st.n_flagged] += 1
     np.testing.assert_array_equal(state_next, expected)
     assert event_names(int(out[OUTPUT.events])) == event_names(bit)
     np.testing.assert_array_equal(out[OUTPUT.theta], [before.mass, *before.com])
@@ -312,7 +322,8 @@ def test_recording_saturated_samples_are_flagged(arm):
 
 
 # ------------------------------------------------------- one step function
-def test_class_equals_the_raw_function(arm):
+@pytest.mark.parametrize("friction", [0.0, FRICTION])
+def test_class_equals_the_raw_function(arm, friction):
     # The wrapper adds no arithmetic: stepping the casadi Function by hand
     # (DM in, DM out) gives the very same numbers, bad samples included.
     t, q, tau = constant_run(arm, Payload(0.0), 60, seed=3)
@@ -321,7 +332,7 @@ def test_class_equals_the_raw_function(arm):
     )
     q[10, 0], t[20] = np.nan, t[19]  # one non-finite, one repeated time
     base = BaseMotion.tilted(0.05, -0.1)
-    est = OnlineEstimator(arm, noise_std=SIGMA)
+    est = OnlineEstimator(arm, with_friction(arm, friction), noise_std=SIGMA)
     fn, params = est.step_function, ca.DM(est.params)
     state = ca.DM(initial_state(est.params, arm.nq))
     lay = input_layout(arm.nq)
@@ -352,8 +363,9 @@ def test_fallback_without_function_buffer_is_the_same(arm):
     est = OnlineEstimator(arm, noise_std=SIGMA)
     args = (est.state, np.zeros(input_layout(arm.nq).size), np.array(est.params))
     args[1][input_layout(arm.nq).base] = HOVER
-    fast = (np.zeros(STATE.size), np.zeros(OUTPUT.size))
-    slow = (np.zeros(STATE.size), np.zeros(OUTPUT.size))
+    size = state_layout(arm.nq).size
+    fast = (np.zeros(size), np.zeros(OUTPUT.size))
+    slow = (np.zeros(size), np.zeros(OUTPUT.size))
     keep, evaluate = online_estimator._evaluator(est.step_function, args, fast)
     _, evaluate_dm = online_estimator._evaluator(est.step_function, args, slow, False)
     evaluate()
@@ -379,25 +391,250 @@ def test_reset_forgets(arm):
     assert est.update(0.0, POS_45_45, tau).n_samples == 1
 
 
+# ------------------------------------------------ friction: a consider bias
+NOISE = 0.002  # [N·m] white torque noise of the friction tests, well under it
+
+
+def numpy_filter(arm, params, samples, consider=True):
+    """The filter's update in numpy, each sample accepted: [(π4, P, C, q_ref)].
+
+    ``consider=False`` is a textbook Kalman filter (S = H P Hᵀ + Rσ,
+    P ← (I − K H) P, no bias at all); ``consider=True`` the Schmidt–Kalman
+    equations as written (P ← P − K (H P + Cᵀ), not the step's Joseph form)
+    with C ← 0 and q_ref ← q when a joint has moved by more than the
+    decorrelation. Both predict as the step does: P += Q·dt, then each
+    variance capped at the prior's by D P D (and C ← D C).
+    """
+    lay, nq = param_layout(arm.nq), arm.nq
+    x, p0 = params[lay.prior].copy(), np.diag(params[lay.prior_std] ** 2)
+    rates = [params[lay.process_noise_mass]] + [params[lay.process_noise_moment]] * 3
+    bias, noise = (
+        np.diag(params[lay.friction] ** 2 / 3),
+        np.diag(params[lay.noise_std] ** 2),
+    )
+    cov, cross, t_last, q_ref, out = p0.copy(), np.zeros((4, nq)), None, None, []
+    for t, q, tau in samples:
+        h, y = arm.payload_regressor(q)[:, :4], tau - arm.joint_torques(q)
+        if t_last is not None:
+            cov = cov + np.diag(np.square(rates)) * (t - t_last)
+        scale = np.minimum(1.0, np.sqrt(np.diag(p0) / np.diag(cov)))
+        cov, cross = scale[:, None] * cov * scale, scale[:, None] * cross
+        if (
+            q_ref is None
+            or (np.abs(q - q_ref) > params[lay.friction_decorrelation]).any()
+        ):
+            cross, q_ref = np.zeros((4, nq)), q
+        nu = y - h @ x
+        if consider:
+            s = h @ cov @ h.T + h @ cross + cross.T @ h.T + bias + noise
+            gain = (cov @ h.T + cross) @ np.linalg.inv(s)
+            cov, cross = (
+                cov - gain @ (h @ cov + cross.T),
+                cross - gain @ (h @ cross + bias),
+            )
+        else:
+            gain = cov @ h.T @ np.linalg.inv(h @ cov @ h.T + noise)
+            cov = (np.eye(4) - gain @ h) @ cov
+        x, cov, t_last = x + gain @ nu, 0.5 * (cov + cov.T), t
+        out.append((x, cov, cross, q_ref))
+    return out
+
+
+def pose_tour(arm, seed, friction=FRICTION):
+    """t, q, tau: 13 samples over three poses, with a 0.5° nudge (under the
+    decorrelation) at the first and a new draw in the band at each pose."""
+    rng = np.random.default_rng(seed)
+    degrees = [(45, 45)] * 4 + [(45.5, 45)] + [(30, 60)] * 4 + [(60, 10)] * 4
+    q = np.radians(degrees)
+    draws = rng.uniform(-friction, friction, (3, 2))[[0] * 5 + [1] * 4 + [2] * 4]
+    tau = np.array(
+        [arm.joint_torques(qk, payload=Payload(LOAD, (0.01, 0, -0.02))) for qk in q]
+    )
+    return np.arange(len(q)) * DT, q, tau + draws + rng.normal(0.0, NOISE, tau.shape)
+
+
+def test_friction_zero_is_a_plain_kalman_filter(arm):
+    # No band: B = 0, so C stays 0 and the consider equations are the plain
+    # filter's; 1e-9 relative is far above the round-off of 13 updates, far
+    # below any difference in the equations.
+    t, q, tau = pose_tour(arm, seed=1, friction=0.0)
+    est = OnlineEstimator(arm, noise_std=NOISE)
+    reference = numpy_filter(
+        arm, est.params, zip(t, q, tau, strict=True), consider=False
+    )
+    st = state_layout(arm.nq)
+    for k, (x, cov, _, _) in enumerate(reference):
+        assert est.update(t[k], q[k], tau[k]).events == ()
+        np.testing.assert_allclose(est.state[st.pi], x, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            est.state[st.covariance].reshape(4, 4), cov, rtol=1e-9, atol=1e-15
+        )
+        assert not est.state[st.cross_covariance].any()
+
+
+def test_consider_update_is_the_schmidt_kalman_filter(arm):
+    # With the band declared the step equals the Schmidt–Kalman equations
+    # in numpy: C kept through the 0.5° nudge (< 0.02 rad), zeroed at each
+    # new pose; a flagged sample in between changes none of it.
+    t, q, tau = pose_tour(arm, seed=2)
+    est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
+    reference = numpy_filter(arm, est.params, zip(t, q, tau, strict=True))
+    st = state_layout(arm.nq)
+    for k, (x, cov, cross, q_ref) in enumerate(reference):
+        if k == 6:
+            before = est.state
+            assert est.update(t[k] - 0.5 * DT, q[k], [np.nan, 0.0]).events == (
+                "nonfinite",
+            )
+            np.testing.assert_array_equal(
+                est.state[: st.n_flagged], before[: st.n_flagged]
+            )
+            np.testing.assert_array_equal(
+                est.state[st.n_flagged + 1 :], before[st.n_flagged + 1 :]
+            )
+        assert est.update(t[k], q[k], tau[k]).events == ()
+        state = est.state
+        np.testing.assert_allclose(state[st.pi], x, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            state[st.covariance].reshape(4, 4), cov, rtol=1e-8, atol=1e-15
+        )
+        np.testing.assert_allclose(
+            state[st.cross_covariance].reshape(4, arm.nq), cross, rtol=1e-8, atol=1e-15
+        )
+        np.testing.assert_array_equal(state[st.q_ref], q_ref)
+    assert np.abs(reference[4][2]).max() > 1e-4  # the nudge kept C
+    np.testing.assert_array_equal(reference[4][3], q[0])
+
+
+def test_friction_bias_is_covered_at_one_pose(arm):
+    # POS(45, 45) with 0.8 × the band stuck on joint 1 for 10 s. Treated as
+    # white noise (the old filter) the error was +47 g at a reported 2.8 g.
+    # The floor is checked, not a plateau ratio, because it is exact: with
+    # infinitely many samples at one pose y − ε → H π4 + b, so the best P
+    # is the posterior of π4 given H π4 + b from the prior P0 and B alone,
+    # P∞ = P0 − P0 Hᵀ (H P0 Hᵀ + B)⁻¹ H P0 (with the prior: the 0.5 kg prior
+    # is 1 % of the information, so pinv(H) would claim 48.2 g, not 47.6 g).
+    # The filter may exceed it only by the random walk's 10 s and by the
+    # noise of 500 samples: 2 %.
+    rng = np.random.default_rng(8)
+    tau = arm.joint_torques(POS_45_45, payload=Payload(LOAD))
+    tau = tau + [0.8 * FRICTION, 0.0] + rng.normal(0.0, NOISE, (500, 2))
+    est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
+    estimates = [est.update(k * DT, POS_45_45, tau[k]) for k in range(500)]
+    last = estimates[-1]
+    assert abs(last.mass - LOAD) <= 3.0 * last.mass_std
+    h = arm.payload_regressor(POS_45_45)[:, :4]
+    p0 = np.diag(np.array(est.tuning.prior_std) ** 2)
+    bias = np.eye(2) * FRICTION**2 / 3.0
+    floor = p0 - p0 @ h.T @ np.linalg.solve(h @ p0 @ h.T + bias, h @ p0)
+    floor_std = math.sqrt(floor[0, 0])
+    assert floor_std <= last.mass_std <= 1.02 * floor_std
+    assert estimates[99].mass_std >= floor_std  # never below it on the way
+    assert all("change" not in e.events for e in estimates)
+
+
+@pytest.mark.slow
+def test_friction_averages_out_over_poses(arm):
+    # Four rounds of (45,45) → (30,60) → (60,10), 50 samples each, the stuck
+    # value a fresh uniform draw in the band at each visit. P does not depend
+    # on the data (bar gating), so the std must fall visit after visit in
+    # every run; and the std must be the spread of the final errors over the
+    # runs. 200 runs: the errors are sums of 24 uniform draws and noise,
+    # near normal, so the sample spread's relative error is 1/√(2·199) = 5 %
+    # and [0.8, 1.2] is ±4 of it; the top is 1.25 because the random walk
+    # Q makes P a little conservative on purpose (the truth does not drift).
+    # No run may raise a change: the bias jumps at every visit.
+    payload = Payload(LOAD, (0.01, 0.0, -0.02))
+    poses = np.radians([(45, 45), (30, 60), (60, 10)])
+    clean = [arm.joint_torques(qk, payload=payload) for qk in poses]
+    visits, per_visit, runs = 12, 50, 200
+    errors, stds, history = [], [], []
+    for run in range(runs):
+        rng = np.random.default_rng([3, run])
+        draws = rng.uniform(-FRICTION, FRICTION, (visits, 2))
+        noise = rng.normal(0.0, NOISE, (visits, per_visit, 2))
+        est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
+        ends = []
+        for v in range(visits):
+            for k in range(per_visit):
+                tau = clean[v % 3] + draws[v] + noise[v, k]
+                e = est.update((v * per_visit + k) * DT, poses[v % 3], tau)
+            ends.append(e.mass_std)
+        assert e.extras["n_changes"] == 0
+        errors.append(e.mass - LOAD)
+        stds.append(e.mass_std)
+        history.append(ends)
+    assert (np.diff(history, axis=1) < 0).all()
+    assert np.mean(stds) < 0.35 * np.mean(history, axis=0)[0]  # vs one pose
+    spread = np.std(errors, ddof=1)
+    assert 0.8 <= np.mean(stds) / spread <= 1.25
+    assert abs(np.mean(errors)) < 4.0 * spread / math.sqrt(runs)
+
+
+def test_friction_grasp_release_and_no_false_alarm(arm):
+    # The band declared and a reading stuck in it: the grasp and release are
+    # still found within 0.2 s (a 0.273 kg step is ~8× the band in τ1 − τ2),
+    # and a minute holding still, on a hovering or a swaying base, raises
+    # nothing: between re-draws the CUSUM sees the friction-free difference
+    # of each reading from the draw's mean (corrected by (H − H̄) π̂ for the
+    # sway), not the stuck bias again.
+    stuck = np.array([0.02, -0.01])  # [N·m], inside ±0.03
+    parts = [
+        constant_run(arm, Payload(m), 100, s) for m, s in ((0, 1), (LOAD, 2), (0, 3))
+    ]
+    t, q = np.arange(300) * DT, np.vstack([p[1] for p in parts])
+    tau = np.vstack([p[2] for p in parts]) + stuck
+    est = OnlineEstimator(arm, with_friction(arm), noise_std=SIGMA)
+    st, lay = state_layout(arm.nq), param_layout(arm.nq)
+    changes = []
+    for k in range(300):
+        e = est.update(t[k], q[k], tau[k])
+        if "change" in e.events:
+            # reset to P0 with C ← 0, then this sample: C = −K0 B exactly
+            h = arm.payload_regressor(q[k])[:, :4]
+            p0 = np.diag(est.params[lay.prior_std] ** 2)
+            bias = np.diag(est.params[lay.friction] ** 2 / 3)
+            s = h @ p0 @ h.T + bias + np.diag(est.params[lay.noise_std] ** 2)
+            cross = est.state[st.cross_covariance].reshape(4, arm.nq)
+            np.testing.assert_allclose(
+                cross, -p0 @ h.T @ np.linalg.solve(s, bias), rtol=1e-9, atol=1e-15
+            )
+            changes.append((e.t, e.events))
+        if k == 199:
+            assert abs(e.mass - LOAD) <= 3.0 * e.mass_std
+    assert len(changes) == 2
+    assert "grasp" in changes[0][1] and 2.0 < changes[0][0] <= 2.2
+    assert "release" in changes[1][1] and 4.0 < changes[1][0] <= 4.2
+    rng = np.random.default_rng(7)
+    for sway in (0.0, 0.1):  # [rad] amplitude of a 0.3 Hz pitch sway
+        est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
+        for k in range(3000):
+            base = BaseMotion.tilted(0.5 * sway, sway * math.sin(2.0 * k * DT))
+            tau = arm.joint_torques(POS_45_45, base=base, payload=Payload(LOAD))
+            tau = tau + stuck + rng.normal(0.0, NOISE, 2)
+            e = est.update(k * DT, POS_45_45, tau, base=base)
+            assert "change" not in e.events
+        assert est.n_rejected < 30  # 0.27 % of 3000 ≈ 8 (see above)
+        # swaying, the floor can pass "identifiable" (prior std / 10 = 50 g)
+        # and the output says NaN: so read π4 and P from the state
+        state = est.state
+        std = math.sqrt(state[st.covariance][0])
+        assert abs(state[st.pi][0] - LOAD) <= 3.0 * std
+        assert e.identifiable[0] == (std < 0.05)
+
+
+def test_layouts_grow_with_the_joints():
+    # The per-joint state blocks come last: every scalar's index is the same
+    # for any nq, so a monitor reading t_last or valid needs no arm.
+    for nq in (1, 2, 6):
+        st = state_layout(nq)
+        assert st.size == 10 * nq + 36 and param_layout(nq).size == 6 * nq + 22
+        assert st.cross_covariance == slice(36, 36 + 4 * nq)
+        assert (st.t_last, st.valid, st.draw_samples) == (22, 31, 35)
+        assert st.draw_regressor.stop == st.size
+
+
 # ----------------------------------------------------------- noise, gate
-def test_friction_band_is_not_overconfident(arm):
-    # A servo stuck at 0.8 × its friction band on joint 1: declaring the band
-    # (variance f²/3) must never make the reported std smaller than
-    # pretending there is no friction.
-    friction = 0.03  # [N·m], inside the 0.02–0.09 N·m of Dynamixel-class servos
-    t, q, tau = constant_run(arm, Payload(LOAD), 500, seed=8)
-    tau[:, 0] += 0.8 * friction
-    calibration = {
-        name: ServoCalibration(friction=friction) for name in arm.joint_names
-    }
-    with_band = feed(OnlineEstimator(arm, calibration, noise_std=SIGMA), t, q, tau)
-    without = feed(OnlineEstimator(arm, noise_std=SIGMA), t, q, tau)
-    for a, b in zip(with_band, without, strict=True):
-        assert a.mass_std >= b.mass_std
-    errors = [abs(e.mass - LOAD) / e.mass_std for e in (with_band[-1], without[-1])]
-    assert errors[0] < errors[1]
-
-
 def test_gate_is_chi2_at_three_sigma(arm):
     assert chi2_quantile(2, 0.9973) == pytest.approx(-2 * math.log(0.0027), rel=1e-12)
     est = OnlineEstimator(arm)

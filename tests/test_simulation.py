@@ -1,0 +1,148 @@
+"""The simulated arm and servos: physics, sensors and bad scenarios."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim import (
+    BaseOscillation,
+    Scenario,
+    ScenarioError,
+    Stage,
+    ax18a,
+    mx28,
+    simulate,
+)
+from cosim.evaluation import measurement_noise
+from cosim.friction import friction_step
+from dynamics import AX18A, MX28, ArmModel, Payload
+
+
+@pytest.fixture(scope="module")
+def arm() -> ArmModel:
+    return ArmModel.from_urdf()
+
+
+@pytest.fixture(scope="module")
+def held(arm):
+    """Three poses held 3 s each with loads, no sensor noise."""
+    quiet = (mx28(load_noise=0.0), ax18a(load_noise=0.0))
+    stages = (
+        Stage("a", 3.0, (45, 45), 0.0),
+        Stage("b", 3.0, (45, 45), 0.273),
+        Stage("c", 3.0, (30, 60), 0.2, (0.0, 0.0, -0.01)),
+    )
+    scenario = Scenario("held", stages)
+    return scenario, simulate(scenario, arm, quiet, seed=3), quiet
+
+
+def test_plant_at_rest_matches_the_model_within_the_friction_band(arm, held):
+    scenario, rec, servos = held
+    # at rest: stuck by friction (an AX-18A with little load may hunt instead)
+    settled = rec.t >= scenario.starts[rec.truth["stage"].astype(int)] + 1.5
+    settled &= rec.truth["stuck"].all(axis=1)
+    assert settled.sum() > 50
+    stiction = np.array([s.stiction for s in servos])
+    for k in np.flatnonzero(settled):
+        stage = scenario.stages[int(rec.truth["stage"][k])]
+        payload = Payload(stage.payload_mass, stage.payload_com)
+        model = arm.joint_torques(rec.truth["q"][k], payload=payload)
+        # at rest Drake's applied torque is exactly the static load ...
+        np.testing.assert_allclose(rec.truth["tau"][k], model, atol=1e-6)
+    # ... and the motor's share of it lies within the stiction band, seen
+    # through the load register (quantised to one unit of duty)
+    torque_per_duty = np.array([s.torque_per_duty for s in servos])
+    offset = np.array([s.load_offset for s in servos])
+    duty = -(rec.raw["load_fraction"][settled] * 1024) - offset  # motor sense
+    motor = duty * torque_per_duty
+    model = rec.truth["tau"][settled]
+    assert (np.abs(motor - model) <= stiction + torque_per_duty).all()
+
+
+def test_quantisation_is_exact(held):
+    _, rec, _ = held
+    ticks = rec.raw["position_ticks"]
+    assert np.array_equal(ticks, np.round(ticks))
+    np.testing.assert_array_equal(rec.q[:, 0], MX28.ticks_to_rad(ticks[:, 0]))
+    np.testing.assert_array_equal(rec.q[:, 1], AX18A.ticks_to_rad(ticks[:, 1]))
+    # the true angle is within half a tick of what the encoder reports
+    half_tick = np.radians([MX28.deg_per_tick, AX18A.deg_per_tick]) / 2
+    assert (np.abs(rec.q - rec.truth["q"]) <= half_tick + 1e-12).all()
+    register = rec.raw["load_register"]
+    fraction = np.where(register >= 1024, -(register - 1024), register) / 1024
+    np.testing.assert_array_equal(rec.raw["load_fraction"], fraction)
+    np.testing.assert_allclose(rec.tau, fraction * [2.5, 1.8], rtol=0, atol=1e-15)
+
+
+def test_read_rate_and_timeline(held):
+    scenario, rec, _ = held
+    np.testing.assert_allclose(np.diff(rec.t), 1 / scenario.rate, atol=1e-12)
+    assert len(rec) == round(scenario.duration * scenario.rate)
+    np.testing.assert_array_equal(
+        rec.truth["mass"],
+        [scenario.stages[int(k)].payload_mass for k in rec.truth["stage"]],
+    )
+
+
+def test_base_motion_is_recorded(arm):
+    shake = Stage(
+        "shake", 2.0, (45, 45), 0.1, base=BaseOscillation("vertical", 0.05, 2.0)
+    )
+    rec = simulate(Scenario("shake", (shake,), settle=0.5), arm, seed=1)
+    a_z = rec.base[:, 12]  # linear acceleration, world z [m/s²]
+    w = 2 * np.pi * 2.0
+    np.testing.assert_allclose(a_z, -0.05 * w**2 * np.sin(w * rec.t), atol=1e-9)
+
+
+def test_stiction_holds_and_breaks():
+    mass = np.diag([0.01, 0.02])
+    at_rest = np.zeros(2)
+    # a push below break-away on joint 0: friction cancels it exactly
+    f, v, held = friction_step(
+        mass, np.array([0.03, 0.0]), at_rest, 1e-3, np.full(2, 0.04), np.full(2, 0.05)
+    )
+    np.testing.assert_allclose(f, [-0.03, 0.0])
+    np.testing.assert_array_equal(v, 0.0)
+    assert held.all()
+    # above break-away it slides, with Coulomb friction against the motion
+    f, v, held = friction_step(
+        mass, np.array([0.08, 0.0]), at_rest, 1e-3, np.full(2, 0.04), np.full(2, 0.05)
+    )
+    assert f[0] == pytest.approx(-0.04) and v[0] == pytest.approx(1e-3 * 0.04 / 0.01)
+    np.testing.assert_array_equal(held, [False, True])
+
+
+def test_measurement_noise_is_one_register_unit():
+    servos = (mx28(), ax18a())
+    noise = measurement_noise(servos)
+    expected = [s.torque_per_duty * np.sqrt(1 + 1 / 12) for s in servos]
+    np.testing.assert_allclose(noise, expected)
+
+
+@pytest.mark.parametrize(
+    "make,field",
+    [
+        (lambda: Stage("x", 1.0, (45, 45), -0.1), "payload_mass"),
+        (lambda: Stage("x", 0.0, (45, 45)), "duration"),
+        (lambda: BaseOscillation("vertical", 0.05, 0.0), "base.frequency"),
+        (lambda: Scenario("x", (Stage("x", 1.0, (45, 45)),), rate=0), "rate"),
+        (lambda: mx28(coulomb=-0.01), "servo.coulomb"),
+    ],
+)
+def test_bad_values_are_refused_naming_the_field(make, field):
+    with pytest.raises(ScenarioError) as err:
+        make()
+    assert err.value.field == field
+
+
+def test_pose_outside_the_limits_is_refused_before_simulating(arm):
+    scenario = Scenario("x", (Stage("up", 1.0, (120, 0)),))
+    with pytest.raises(ScenarioError, match=r"up\.pose_deg\[0\]"):
+        simulate(scenario, arm)
+
+
+def test_servo_count_must_match_the_arm(arm):
+    scenario = Scenario("x", (Stage("a", 1.0, (45, 45)),))
+    with pytest.raises(ScenarioError, match="servo"):
+        simulate(scenario, arm, servo=(mx28(),))
