@@ -3,7 +3,9 @@
 ``skyscale model`` summarises an arm and tabulates its static joint torques
 at the paper's poses, with and without a payload; ``skyscale fit`` estimates
 the payload of a saved :class:`estimator.Recording`; ``skyscale calibrate``
-fits servo calibrations from recordings with known payloads.
+fits servo calibrations from recordings with known payloads; ``skyscale
+demo`` simulates the paper's six runs and writes tables and figures
+(:mod:`cosim.demo`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from estimator import (
     Recording,
     calibrate,
 )
+
+from .exceptions import CosimError
 
 #: The paper's experiment poses, POS(joint 1 [°], joint 2 [°]).
 PAPER_POSES = ((0.0, 90.0), (45.0, 45.0), (90.0, 0.0))
@@ -151,6 +155,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo  # matplotlib: only for this command
+
+    result = run_demo(args.out, quick=args.quick, seed=args.seed)
+    print(f"\nwrote {len(result.files)} files to {args.out} in {result.seconds:.1f} s:")
+    for path in result.files:
+        print(f"  {path}")
+    return 0
+
+
 def _add_arm_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--urdf", default=None, help="URDF file (default: the paper's arm)"
@@ -205,6 +219,22 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("recordings", nargs="+", help=".npz recordings with truth['mass']")
     _add_arm_options(cal)
     cal.set_defaults(run=_cmd_calibrate)
+
+    demo = sub.add_parser(
+        "demo", help="simulate the paper's six runs; write tables and figures"
+    )
+    demo.add_argument(
+        "--out",
+        default="skyscale-demo",
+        help="directory for the CSV tables and PNG figures (default: ./skyscale-demo/)",
+    )
+    demo.add_argument(
+        "--quick", action="store_true", help="shorter stages (4-5 s instead of 10-15 s)"
+    )
+    demo.add_argument(
+        "--seed", type=int, default=0, help="seed of the sensor noise (default: 0)"
+    )
+    demo.set_defaults(run=_cmd_demo)
     return parser
 
 
@@ -213,7 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (DynamicsError, EstimatorError, ValueError, OSError) as exc:
+    except (CosimError, DynamicsError, EstimatorError, ValueError, OSError) as exc:
         print(f"skyscale: {exc}", file=sys.stderr)
         return 2
 

@@ -119,16 +119,34 @@ def _settling_time(t, value, truth, t0, t1) -> float:
     return float(after[0] - t0) if after.size else float("nan")
 
 
+#: The online filter given the paper's assumption (object at the grasp
+#: point): the first moments m·c start at 0 with a 0.1 g·m std.
+CENTRED_TUNING = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+
+
+def estimate_runs(rec, arm, calibration, noise_std=None, centred: bool = True):
+    """The paper's algorithm and skyscale's online estimator over ``rec``.
+
+    Returns ``(PaperRun, list[PayloadEstimate])``; ``noise_std`` and
+    ``centred`` as in :func:`evaluate`.
+    """
+    noise_std = calibration.noise_std if noise_std is None else noise_std
+    tuning = CENTRED_TUNING if centred else {}
+    online = OnlineEstimator(arm, calibration, noise_std=noise_std, **tuning)
+    return PaperEstimator().run(rec), online.run(rec)
+
+
 def evaluate(
     name: str,
     scenario: Scenario,
     rec: Recording,
     arm: ArmModel,
     calibration: CalibrationResult,
-    noise_std,
+    noise_std=None,
     *,
     skip: float = 2.0,
     centred: bool = True,
+    runs=None,
 ) -> list[StageResult]:
     """Table I's statistics of every estimator on every stage of ``rec``.
 
@@ -139,16 +157,21 @@ def evaluate(
         arm: The arm model.
         calibration: Servo calibration for skyscale's estimators.
         noise_std: Torque noise per joint [N·m], for the online filter and
-            the bound.
+            the bound; default the jitter the calibration runs showed (an
+            AX-18A's compliance controller hunts by a punch around its goal,
+            far more than one register unit).
         skip: Seconds at the start of each stage left out of the statistics.
         centred: Give skyscale the paper's assumption that the object's
             centre of mass is at the grasp point (without it, POS(0, 90)
             cannot tell mass from offset along the link).
+        runs: :func:`estimate_runs` of ``rec`` if already computed.
     """
+    if noise_std is None:
+        noise_std = calibration.noise_std
     com_bounds = ((0.0, 0.0),) * 3 if centred else ((-0.15, 0.15),) * 3
-    paper = PaperEstimator().run(rec)
-    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)} if centred else {}
-    online = OnlineEstimator(arm, calibration, noise_std=noise_std, **tuning).run(rec)
+    if runs is None:
+        runs = estimate_runs(rec, arm, calibration, noise_std, centred)
+    paper, online = runs
     online_mass = np.array([e.mass for e in online])
     online_std = np.array([e.mass_std for e in online])
     batch = BatchEstimator(arm, calibration, com_bounds=com_bounds)

@@ -119,7 +119,3 @@ def paper_series(rate: float = 50.0) -> dict[str, Scenario]:
 
 #: The paper's runs at 50 Hz (read-only): A0-90, A45-45, A90-0, B-…, C.
 PAPER_SERIES: Mapping[str, Scenario] = MappingProxyType(paper_series())
-
-
-#: The paper's runs at 50 Hz (read-only): A0-90, A45-45, A90-0, B-…, C.
-PAPER_SERIES: Mapping[str, Scenario] = MappingProxyType(paper_series())
