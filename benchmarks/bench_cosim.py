@@ -1,0 +1,93 @@
+"""The simulator's speed and the estimators' accuracy on the paper's series.
+
+    python benchmarks/bench_cosim.py [--runs 30]
+
+Prints: the simulation's speed against real time (median over the paper's
+six runs), the accuracy table of every estimator on every stage (what
+``skyscale demo`` prints), and, with the gears' friction switched off, the
+batch fit's mass std over seeded runs divided by the Cramér–Rao bound.
+
+Targets (issue 4, 2-core machine): simulation ≥ 20× real time; skyscale's
+mass error ≤ ⅓ of the paper algorithm's on every stage; online settling to
+5 % within 0.2 s; frictionless batch std ≤ 1.2 × the bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+import numpy as np
+
+from cosim import Scenario, Stage, paper_series, paper_servos, simulate
+from cosim.demo import run_demo
+from cosim.evaluation import measurement_noise
+from dynamics import ArmModel, Payload, ServoCalibration
+from estimator import BatchEstimator, cramer_rao_bound
+
+
+def simulation_speed(arm) -> float:
+    """Median simulated seconds per wall-clock second over the paper's runs."""
+    ratios = []
+    for i, scenario in enumerate(paper_series().values()):
+        t0 = time.perf_counter()
+        simulate(scenario, arm, seed=i)
+        ratios.append(
+            (scenario.duration + scenario.settle) / (time.perf_counter() - t0)
+        )
+    return float(np.median(ratios))
+
+
+def frictionless_efficiency(arm, runs: int) -> tuple[float, float]:
+    """Batch mass std / Cramér–Rao bound with frictionless servos (and its bound).
+
+    The bound is for the sensor noise the seeds change (one register unit of
+    load noise plus quantisation): the AX-18A's hunting around its goal is
+    deterministic, the same in every run, so it biases rather than spreads.
+    """
+    servos = tuple(s.without_friction() for s in paper_servos())
+    poses = ((45, 45), (30, 60), (60, 10), (0, 90))
+    stages = tuple(Stage(f"{p}", 3.0, p, 0.273) for p in poses)
+    scenario = Scenario("frictionless", stages)
+    # the servos' exact calibration, so that what is measured is the estimator:
+    # reading = −(duty + offset)/1024 · stall, joint torque = duty · k
+    cal = {
+        name: ServoCalibration(
+            gain=1024 * s.torque_per_duty / s.stall_torque,
+            offset=-s.load_offset * s.torque_per_duty,
+            direction=-1,
+        )
+        for name, s in zip(arm.joint_names, servos, strict=True)
+    }
+    masses, bounds = [], []
+    for seed in range(runs):
+        rec = simulate(scenario, arm, servos, seed=seed)
+        settled = rec.t >= scenario.starts[rec.truth["stage"].astype(int)] + 1.0
+        part = rec.select(settled)
+        estimate = BatchEstimator(arm, cal).fit(part)
+        masses.append(estimate.mass)
+        noise = measurement_noise(servos)
+        bounds.append(np.sqrt(cramer_rao_bound(arm, part, noise, Payload(0.273))[0, 0]))
+    return float(np.std(masses, ddof=1) / np.median(bounds)), float(np.median(bounds))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=30, help="frictionless runs")
+    parser.add_argument("--skip-demo", action="store_true", help="no accuracy table")
+    args = parser.parse_args()
+    arm = ArmModel.from_urdf()
+    print(f"simulation speed: median {simulation_speed(arm):.1f}× real time")
+    if not args.skip_demo:
+        with tempfile.TemporaryDirectory() as tmp:
+            run_demo(tmp, progress=lambda text: print(text) if "\n" in text else None)
+    ratio, bound = frictionless_efficiency(arm, args.runs)
+    print(
+        f"frictionless batch mass std / Cramér–Rao bound over {args.runs} runs: "
+        f"{ratio:.2f} (bound {bound * 1000:.2f} g)"
+    )
+
+
+if __name__ == "__main__":
+    main()
