@@ -15,101 +15,31 @@ Targets (issue 2, 2-core machine): joint_torques ≤ 10 µs, payload_regressor
 from __future__ import annotations
 
 import argparse
-import shutil
-import subprocess
-import tempfile
-import time
-from pathlib import Path
 
 import numpy as np
+from timing import c_array, c_call_us, median_us
 
 from dynamics import ArmModel, BaseMotion, Payload
 
-_DRIVER = r"""
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "skyscale_twin.h"
-
-static double now(void) {
-  struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-static int cmp(const void* a, const void* b) {
-  double x = *(const double*)a, y = *(const double*)b; return (x > y) - (x < y);
-}
-int main(int argc, char** argv) {
-  int batches = atoi(argv[1]), calls = atoi(argv[2]);
-  casadi_int n_arg, n_res, n_iw, n_w;
-  skyscale_regressor_work(&n_arg, &n_res, &n_iw, &n_w);
-  casadi_real q[2] = {0.7, 0.8}, v[2] = {0.1, -0.2}, a[2] = {0.3, 0.4};
-  casadi_real base[13] = {0.05, 0.1, 0.0, 0.99373, 0.1, 0.2, 0.3,
-                          0.0, 0.1, 0.0, 0.5, 0.0, 1.0};
-  casadi_real y[20], y_mount[60];
-  const casadi_real* arg[16] = {q, v, a, base};
-  casadi_real* res[16] = {y, y_mount};
-  casadi_int* iw = malloc(sizeof(casadi_int) * (n_iw + 1));
-  casadi_real* w = malloc(sizeof(casadi_real) * (n_w + 1));
-  double* per_call = malloc(sizeof(double) * batches);
-  volatile double sink = 0;
-  for (int b = 0; b < batches; ++b) {
-    double t0 = now();
-    for (int i = 0; i < calls; ++i) {
-      q[0] += 1e-9;  /* defeat hoisting: a new input every call */
-      skyscale_regressor(arg, res, iw, w, 0);
-      sink += y[0];
-    }
-    per_call[b] = (now() - t0) / calls;
-  }
-  qsort(per_call, batches, sizeof(double), cmp);
-  printf("%.6f\n", per_call[batches / 2] * 1e6);
-  return sink == 12345.0;
-}
-"""
-
-
-def _median_us(fn, batches: int, calls: int) -> float:
-    for _ in range(calls):  # warm-up
-        fn()
-    per_call = []
-    for _ in range(batches):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        per_call.append((time.perf_counter() - t0) / calls)
-    return float(np.median(per_call)) * 1e6
+_BASE = BaseMotion((0.05, 0.1, 0.0, 0.99373), (0.1, 0.2, 0.3), (0, 0.1, 0), (0.5, 0, 1))
 
 
 def _c_regressor_us(arm: ArmModel, batches: int, calls: int) -> float | None:
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        return None
-    with tempfile.TemporaryDirectory() as tmp:
-        directory = Path(tmp)
-        source = arm.casadi_twin().generate_c(directory)
-        (directory / "driver.c").write_text(_DRIVER)
-        exe = directory / "bench"
-        subprocess.run(
-            [
-                gcc,
-                "-O2",
-                "-I",
-                tmp,
-                str(source),
-                str(directory / "driver.c"),
-                "-o",
-                str(exe),
-                "-lm",
-            ],
-            check=True,
-        )
-        out = subprocess.run(
-            [str(exe), str(batches), str(calls * 100)],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-    return float(out.stdout)
+    setup = f"""
+  casadi_int n_arg, n_res, n_iw, n_w;
+  skyscale_regressor_work(&n_arg, &n_res, &n_iw, &n_w);
+  casadi_real q[{arm.nq}] = {{0.7, 0.8}}, v[{arm.nq}] = {{0.1, -0.2}};
+  casadi_real a[{arm.nq}] = {{0.3, 0.4}};
+  casadi_real base[13] = {{{c_array(_BASE.as_vector())}}};
+  casadi_real y[{10 * arm.nq}], y_mount[60];
+  const casadi_real* arg[16] = {{q, v, a, base}};
+  casadi_real* res[16] = {{y, y_mount}};
+  casadi_int* iw = malloc(sizeof(casadi_int) * (n_iw + 1));
+  casadi_real* w = malloc(sizeof(casadi_real) * (n_w + 1));
+"""
+    call = "q[0] += 1e-9; skyscale_regressor(arg, res, iw, w, 0); sink += y[0];"
+    twin = arm.casadi_twin()
+    return c_call_us([twin.regressor], setup, call, batches, calls * 100)
 
 
 def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
@@ -123,19 +53,19 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
     payload = Payload(0.273, (0.0, 0.0, -0.01))
     base_vec, pi = base.as_vector(), payload.dynamic_parameters()
     return {
-        "joint_torques (hover, static)": _median_us(
+        "joint_torques (hover, static)": median_us(
             lambda: arm.joint_torques(q), batches, calls
         ),
-        "joint_torques (moving base, payload)": _median_us(
+        "joint_torques (moving base, payload)": median_us(
             lambda: arm.joint_torques(q, v, a, base, payload), batches, calls
         ),
-        "payload_regressor (moving base)": _median_us(
+        "payload_regressor (moving base)": median_us(
             lambda: arm.payload_regressor(q, v, a, base), batches, calls
         ),
-        "CasADi twin torques, from Python": _median_us(
+        "CasADi twin torques, from Python": median_us(
             lambda: twin.torques(q, v, a, base_vec, pi), batches, calls
         ),
-        "CasADi twin regressor, from Python": _median_us(
+        "CasADi twin regressor, from Python": median_us(
             lambda: twin.regressor(q, v, a, base_vec), batches, calls
         ),
         "generated C regressor, from C": _c_regressor_us(arm, batches, calls),

@@ -16,110 +16,36 @@ Target (issue: online estimator, 2-core machine): update ≤ 50 µs.
 from __future__ import annotations
 
 import argparse
-import shutil
-import subprocess
-import tempfile
-import time
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from timing import c_array, c_call_us, median_us
 
 from dynamics import ArmModel, BaseMotion, Payload
 from estimator.online_estimator import OnlineEstimator
 from estimator.online_layout import input_layout
 
-_DRIVER = r"""
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "skyscale_online.h"
-
-static double now(void) {
-  struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-static int cmp(const void* a, const void* b) {
-  double x = *(const double*)a, y = *(const double*)b; return (x > y) - (x < y);
-}
-int main(int argc, char** argv) {
-  int batches = atoi(argv[1]), calls = atoi(argv[2]);
-  casadi_int n_arg, n_res, n_iw, n_w;
-  skyscale_online_step_work(&n_arg, &n_res, &n_iw, &n_w);
-  double state[STATE_SIZE] = {STATE_INIT}, next[STATE_SIZE], out[OUT_SIZE];
-  double input[INPUT_SIZE] = {INPUT_INIT}, params[PARAM_SIZE] = {PARAM_INIT};
-  const casadi_real* arg[8] = {state, input, params};
-  casadi_real* res[8] = {next, out};
-  casadi_int* iw = malloc(sizeof(casadi_int) * (n_iw + 1));
-  casadi_real* w = malloc(sizeof(casadi_real) * (n_w + 1));
-  double* per_call = malloc(sizeof(double) * batches);
-  for (int b = 0; b < batches; ++b) {
-    double t0 = now();
-    for (int i = 0; i < calls; ++i) {
-      input[0] += 0.02;  /* a new sample every call */
-      skyscale_online_step(arg, res, iw, w, 0);
-      for (int j = 0; j < STATE_SIZE; ++j) state[j] = next[j];
-    }
-    per_call[b] = (now() - t0) / calls;
-  }
-  qsort(per_call, batches, sizeof(double), cmp);
-  printf("%.6f %.17g\n", per_call[batches / 2] * 1e6, out[0]);
-  return 0;
-}
-"""
-
-
-def _c_array(values) -> str:
-    return ", ".join("NAN" if np.isnan(x) else repr(float(x)) for x in values)
-
 
 def _c_step_us(est: OnlineEstimator, sample, batches: int, calls: int) -> float | None:
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        return None
-    with tempfile.TemporaryDirectory() as tmp:
-        directory = Path(tmp)
-        gen = ca.CodeGenerator("skyscale_online.c", {"with_header": True})
-        gen.add(est.step_function)
-        gen.generate(tmp + "/")
-        defines = {
-            "STATE_SIZE": est.state.size,
-            "OUT_SIZE": est.step_function.size1_out(1),
-            "INPUT_SIZE": sample.size,
-            "PARAM_SIZE": est.params.size,
-            "STATE_INIT": _c_array(est.state),
-            "INPUT_INIT": _c_array(sample),
-            # inf is not a C literal: a saturation limit far beyond any reading
-            "PARAM_INIT": _c_array(np.minimum(est.params, 1e300)),
-        }
-        driver = "#include <math.h>\n" + "".join(
-            f"#define {k} {v}\n" for k, v in defines.items()
-        )
-        (directory / "driver.c").write_text(driver + _DRIVER)
-        exe = directory / "bench"
-        sources = [str(directory / "skyscale_online.c"), str(directory / "driver.c")]
-        subprocess.run(
-            [gcc, "-O2", "-I", tmp, *sources, "-o", str(exe), "-lm"], check=True
-        )
-        out = subprocess.run(
-            [str(exe), str(batches), str(calls * 10)],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-    return float(out.stdout.split()[0])
-
-
-def _median_us(fn, batches: int, calls: int) -> float:
-    for _ in range(calls):  # warm-up
-        fn()
-    per_call = []
-    for _ in range(batches):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        per_call.append((time.perf_counter() - t0) / calls)
-    return float(np.median(per_call)) * 1e6
+    # inf is not a C literal: a saturation limit far beyond any reading
+    params = np.minimum(est.params, 1e300)
+    setup = f"""
+  casadi_int n_arg, n_res, n_iw, n_w;
+  skyscale_online_step_work(&n_arg, &n_res, &n_iw, &n_w);
+  double state[{est.state.size}] = {{{c_array(est.state)}}}, next[{est.state.size}];
+  double out[{est.step_function.size1_out(1)}];
+  double input[{sample.size}] = {{{c_array(sample)}}};
+  double params[{params.size}] = {{{c_array(params)}}};
+  const casadi_real* arg[8] = {{state, input, params}};
+  casadi_real* res[8] = {{next, out}};
+  casadi_int* iw = malloc(sizeof(casadi_int) * (n_iw + 1));
+  casadi_real* w = malloc(sizeof(casadi_real) * (n_w + 1));
+"""
+    call = f"""input[0] += 0.02;  /* a new sample every call */
+      skyscale_online_step(arg, res, iw, w, 0);
+      for (int j = 0; j < {est.state.size}; ++j) state[j] = next[j];
+      sink += out[0];"""
+    return c_call_us([est.step_function], setup, call, batches, calls * 10)
 
 
 class _Clock:
@@ -146,13 +72,13 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
     est = OnlineEstimator(arm, noise_std=0.005)
     clock = _Clock()
     figures = {
-        "update (hover, numpy q/tau)": _median_us(
+        "update (hover, numpy q/tau)": median_us(
             lambda: est.update(clock(), q, tau), batches, calls
         ),
-        "update (hover, list q/tau)": _median_us(
+        "update (hover, list q/tau)": median_us(
             lambda: est.update(clock(), q_list, tau_list), batches, calls
         ),
-        "update (moving base, v, a)": _median_us(
+        "update (moving base, v, a)": median_us(
             lambda: est.update(clock(), q, tau, v, a, base), batches, calls
         ),
     }
@@ -165,7 +91,7 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
         sample[lay.t] = clock()
         fn(state, ca.DM(sample), params)
 
-    figures["raw step, DM arguments"] = _median_us(raw_dm, batches, calls)
+    figures["raw step, DM arguments"] = median_us(raw_dm, batches, calls)
     buffer, evaluate = fn.buffer()
     arrays = (est.state, sample, np.array(est.params), np.zeros(est.state.size))
     for i, array in enumerate(arrays[:3]):
@@ -173,9 +99,9 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
     out = np.zeros(fn.size1_out(1))
     buffer.set_res(0, memoryview(arrays[3]))
     buffer.set_res(1, memoryview(out))
-    figures["raw step, FunctionBuffer"] = _median_us(evaluate, batches, calls)
+    figures["raw step, FunctionBuffer"] = median_us(evaluate, batches, calls)
     values = out.tolist()
-    figures["PayloadEstimate from output"] = _median_us(
+    figures["PayloadEstimate from output"] = median_us(
         lambda: est._estimate(values, ()), batches, calls
     )
     figures["generated C step, from C"] = _c_step_us(est, sample, batches, calls)
