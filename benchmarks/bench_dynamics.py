@@ -14,10 +14,8 @@ Targets (issue 2, 2-core machine): joint_torques ≤ 10 µs, payload_regressor
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
-from timing import c_array, c_call_us, median_us
+from timing import c_array, c_call_us, median_us, print_table
 
 from dynamics import ArmModel, BaseMotion, Payload
 
@@ -72,16 +70,5 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batches", type=int, default=21)
-    parser.add_argument("--calls", type=int, default=2000)
-    args = parser.parse_args()
-    print(f"{'median per call':<40} {'µs':>9}")
-    for name, value in run(args.batches, args.calls).items():
-        shown = "n/a (no gcc)" if value is None else f"{value:9.3f}"
-        print(f"{name:<40} {shown}")
-
-
 if __name__ == "__main__":
-    main()
+    print_table(__doc__, run)

@@ -6,6 +6,7 @@ batches of the mean time per call within a batch.
 
 from __future__ import annotations
 
+import argparse
 import shutil
 import subprocess
 import tempfile
@@ -98,3 +99,15 @@ def c_call_us(
             check=True,
         )
     return float(out.stdout)
+
+
+def print_table(doc: str, run) -> None:
+    """Command line of a µs benchmark: ``run(batches, calls)`` → name → µs."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--batches", type=int, default=21)
+    parser.add_argument("--calls", type=int, default=2000)
+    args = parser.parse_args()
+    print(f"{'median per call':<40} {'µs':>9}")
+    for name, value in run(args.batches, args.calls).items():
+        shown = "n/a (no gcc)" if value is None else f"{value:9.3f}"
+        print(f"{name:<40} {shown}")
