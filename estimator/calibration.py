@@ -79,18 +79,38 @@ def _payload_series(recording: Recording, payload) -> tuple[np.ndarray, np.ndarr
     return mass, com
 
 
-def _fit_joint(reading: np.ndarray, model: np.ndarray) -> ServoCalibration:
-    design = np.column_stack([reading, np.ones_like(reading)])
-    (slope, offset), *_ = np.linalg.lstsq(design, model, rcond=None)
+def _fit_joint(reading: np.ndarray, model: np.ndarray, motion=None) -> ServoCalibration:
+    """Fit ``model ≈ slope·reading + offset − coulomb·motion`` over segments.
+
+    ``motion`` is each segment's mean last-motion sign; the Coulomb term is
+    kept where the segments were reached both ways and the data show it: a
+    positive coefficient beyond twice its standard error (else it is 0 and
+    the hysteresis stays in the band).
+    """
+    columns = [reading, np.ones_like(reading)]
+    use_motion = motion is not None and np.ptp(motion) > 0.5
+    if use_motion:
+        columns.append(-np.asarray(motion))
+    design = np.column_stack(columns)
+    coef, *_ = np.linalg.lstsq(design, model, rcond=None)
+    if use_motion:
+        dof = max(len(model) - 3, 1)
+        sigma2 = np.sum((model - design @ coef) ** 2) / dof
+        std_error = np.sqrt(sigma2 * np.linalg.pinv(design.T @ design)[2, 2])
+        if not coef[2] > 2.0 * std_error:  # unseen, or unphysical (< 0)
+            return _fit_joint(reading, model)
+    slope, offset = coef[0], coef[1]
+    coulomb = float(coef[2]) if use_motion else 0.0
     if slope == 0.0 or not np.isfinite(slope):
         raise NotEnoughData(2, 1, "the readings do not vary: the gain is undetermined")
-    residual = model - (slope * reading + offset)
-    friction = float(np.quantile(np.abs(residual), FRICTION_QUANTILE))
+    fitted = slope * reading + offset - (coulomb * motion if use_motion else 0.0)
+    friction = float(np.quantile(np.abs(model - fitted), FRICTION_QUANTILE))
     return ServoCalibration(
         gain=abs(float(slope)),
         offset=float(offset),
         friction=friction,
         direction=1 if slope > 0 else -1,
+        coulomb=coulomb,
     )
 
 
@@ -114,7 +134,10 @@ def calibrate(
     The data are cut into static segments (one pose, one load, one run). On
     each, the model's torque (arm plus the known payload, exactly) and the
     mean servo reading are compared, and ``τ_model ≈ direction·gain·reading
-    + offset`` is fitted over the segments. Means, not samples: a servo's
+    + offset − coulomb·d`` is fitted over the segments, d the sign of the
+    joint's last motion (lifted into a pose a servo reads high by its gear
+    friction, sagged into it low); ``coulomb`` is fitted where segments were
+    reached both ways. Means, not samples: a servo's
     reading jitters (an AX-18A's compliance controller hunts around its goal)
     and regressing on noisy readings would shrink the gain. What is left per
     segment is the friction held at that pose: the band is the 99th
@@ -138,7 +161,7 @@ def calibrate(
     payloads = [None] * len(recordings) if payloads is None else list(payloads)
     if len(payloads) != len(recordings):
         raise ValueError(f"{len(payloads)} payloads for {len(recordings)} recordings")
-    readings, models, poses, masses, runs = [], [], [], [], []
+    readings, models, poses, masses, runs, motions = [], [], [], [], [], []
     for i, (recording, payload) in enumerate(zip(recordings, payloads, strict=True)):
         usable = recording.select(~recording.saturated.any(axis=1))
         mass, com = _payload_series(usable, payload)
@@ -148,11 +171,12 @@ def calibrate(
         )
         models.append(data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis))
         readings.append(data.reading)
+        motions.append(data.last_motion)
         poses.append(usable.q)
         masses.append(mass)
         runs.append(np.full(len(mass), i))
-    reading, model, pose, mass, run = (
-        np.concatenate(x) for x in (readings, models, poses, masses, runs)
+    reading, model, pose, mass, run, motion = (
+        np.concatenate(x) for x in (readings, models, poses, masses, runs, motions)
     )
     labels = static_segments(pose, mass, run)
     if labels.max(initial=-1) < 1:
@@ -160,12 +184,19 @@ def calibrate(
             2, labels.max(initial=-1) + 1, "static segments (pose, load)"
         )
     seg_reading, seg_model = _means(reading, labels), _means(model, labels)
-    fitted = [_fit_joint(seg_reading[:, j], seg_model[:, j]) for j in range(arm.nq)]
+    seg_motion = _means(motion, labels)
+    fitted = [
+        _fit_joint(seg_reading[:, j], seg_model[:, j], seg_motion[:, j])
+        for j in range(arm.nq)
+    ]
     jitter = reading - seg_reading[labels]
     gains = np.array([cal.gain for cal in fitted])
     noise_std = gains * np.sqrt(np.mean(jitter**2, axis=0))  # [N·m], joint torque
     predicted = np.column_stack(
-        [cal.apply(seg_reading[:, j]) for j, cal in enumerate(fitted)]
+        [
+            cal.load_torque(seg_reading[:, j], seg_motion[:, j])
+            for j, cal in enumerate(fitted)
+        ]
     )
     residual_rms = np.sqrt(np.mean((seg_model - predicted) ** 2, axis=0))
 
@@ -177,12 +208,16 @@ def calibrate(
         for g in groups:
             test = seg_pose == g
             for j in range(arm.nq):
+                train = ~test
                 try:
-                    cal = _fit_joint(seg_reading[~test, j], seg_model[~test, j])
+                    cal = _fit_joint(
+                        seg_reading[train, j], seg_model[train, j], seg_motion[train, j]
+                    )
                 except NotEnoughData:  # the other poses alone fix no gain
                     errors[test, j] = np.nan
                     continue
-                errors[test, j] = seg_model[test, j] - cal.apply(seg_reading[test, j])
+                held_out = cal.load_torque(seg_reading[test, j], seg_motion[test, j])
+                errors[test, j] = seg_model[test, j] - held_out
         cv_rms = np.sqrt(np.nanmean(errors**2, axis=0))
     return CalibrationResult(
         calibrations=dict(zip(arm.joint_names, fitted, strict=True)),

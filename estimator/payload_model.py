@@ -70,16 +70,22 @@ class RegressionData:
         regressor: Y_k (N, nq, 10) [see ``ArmModel.payload_regressor``].
         arm_torque: τ_arm (N, nq) [N·m], the arm without payload.
         reading: The recording's torques (N, nq) [N·m], uncalibrated.
+        last_motion: Sign of each joint's last motion (N, nq), as
+            :attr:`Recording.last_motion`.
     """
 
     regressor: np.ndarray
     arm_torque: np.ndarray
     reading: np.ndarray
+    last_motion: np.ndarray
 
     def calibrated(self, calibrations: list[ServoCalibration]) -> np.ndarray:
-        """Calibrated joint torques (N, nq) [N·m]."""
+        """Calibrated load torques (N, nq) [N·m], the Coulomb term taken out."""
         return np.column_stack(
-            [cal.apply(self.reading[:, j]) for j, cal in enumerate(calibrations)]
+            [
+                cal.load_torque(self.reading[:, j], self.last_motion[:, j])
+                for j, cal in enumerate(calibrations)
+            ]
         )
 
     def payload_torque(self, calibrations: list[ServoCalibration]) -> np.ndarray:
@@ -107,7 +113,12 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
         )
         regressor[k] = arm.payload_regressor(*args)
         arm_torque[k] = arm.joint_torques(*args)
-    return RegressionData(regressor, arm_torque, np.asarray(recording.tau))
+    return RegressionData(
+        regressor,
+        arm_torque,
+        np.asarray(recording.tau),
+        np.asarray(recording.last_motion),
+    )
 
 
 #: How far the joints may move and still be at one pose [rad]: a few

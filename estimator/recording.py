@@ -14,6 +14,25 @@ from dynamics.servo import ServoSpec
 
 from .exceptions import BadSample, BadShape
 
+#: A change of a joint angle larger than this is a motion [rad]: any encoder
+#: tick is (the MX-28's is 0.0015 rad), float noise is not.
+MOTION_THRESHOLD = 1e-6
+
+
+def _motion_direction(q: np.ndarray) -> np.ndarray:
+    """Sign of each joint's last motion up to each sample (N, nq): −1, 0, +1.
+
+    0 until a joint has moved. The gear friction of a joint that came to rest
+    keeps acting against this last motion (``ServoCalibration.load_torque``).
+    """
+    step = np.diff(q, axis=0, prepend=q[:1])
+    moved = np.abs(step) > MOTION_THRESHOLD
+    index = np.where(moved, np.arange(len(q))[:, None], 0)
+    last = np.maximum.accumulate(index, axis=0)  # sample of the last move
+    sign = np.sign(np.take_along_axis(step, last, axis=0))
+    return np.where(last > 0, sign, 0.0)
+
+
 #: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.
 BASE_COLUMNS = 13
 _HOVER = BaseMotion.hover().as_vector()
@@ -61,6 +80,9 @@ class Recording:
             kept as they were.
         saturated: (N, nq) True where a load reading was at its ±100 % limit:
             the true torque is then only bounded, not known.
+        last_motion: (N, nq) sign of each joint's last motion (−1, 0, +1);
+            by default worked out from ``q`` in order. Kept when samples are
+            selected, so a selection still knows how the arm came to its pose.
 
     Raises:
         BadShape: A field of the wrong shape.
@@ -77,6 +99,7 @@ class Recording:
     truth: Mapping[str, np.ndarray] | None = None
     raw: Mapping[str, np.ndarray] = field(default_factory=dict)
     saturated: np.ndarray | None = None
+    last_motion: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -110,6 +133,14 @@ class Recording:
         if sat.shape != (n, nq):
             raise BadShape("saturated", sat.shape, f"({n}, {nq})")
         set_(self, "saturated", sat)
+        if self.last_motion is None:
+            motion = _motion_direction(q)
+        else:
+            motion = np.array(self.last_motion, dtype=float)
+            if motion.shape != (n, nq) or not np.isin(motion, (-1.0, 0.0, 1.0)).all():
+                raise BadShape("last_motion", motion.shape, f"({n}, {nq}) of −1, 0, 1")
+        motion.flags.writeable = False
+        set_(self, "last_motion", motion)
 
     @staticmethod
     def _base_array(base, n: int) -> np.ndarray | None:
@@ -176,6 +207,7 @@ class Recording:
             else {k: v[pick] for k, v in self.truth.items()},
             raw={k: v[pick] for k, v in self.raw.items() if len(v) == len(self)},
             saturated=self.saturated[pick],
+            last_motion=self.last_motion[pick],
         )
 
     def between(self, start: float, stop: float) -> Recording:
@@ -304,6 +336,7 @@ class Recording:
             "q": self.q,
             "tau": self.tau,
             "saturated": self.saturated,
+            "last_motion": self.last_motion,
         }
         for name in ("v", "a", "base"):
             if getattr(self, name) is not None:
@@ -334,4 +367,5 @@ class Recording:
             truth=truth or None,
             raw=raw,
             saturated=fields["saturated"],
+            last_motion=fields.get("last_motion"),
         )

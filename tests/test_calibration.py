@@ -68,9 +68,12 @@ def test_gain_offset_direction_and_friction_are_recovered(arm, result):
 def test_cross_validation_error_is_about_the_friction_spread(result):
     assert result.n_poses == len(POSES)
     # what is left at an unseen pose is the stuck friction, uniform in ±F:
-    # its RMS is F/√3, from 20 draws (± 20 %) plus the refit's own error
+    # its RMS is F/√3, from 20 draws (± 20 %); a refit of up to 3 parameters
+    # (gain, offset, a Coulomb term) on the other 16 segments adds its own
+    # error to the held-out ones, so the ratio may go well above 1
     spread = np.array([cal.friction for cal in TRUE]) / np.sqrt(3)
-    np.testing.assert_allclose(result.cv_rms, spread, rtol=0.35)
+    ratio = result.cv_rms / spread
+    assert (ratio > 0.65).all() and (ratio < 1.6).all()
     assert (result.cv_rms >= result.residual_rms * 0.99).all()
 
 
@@ -112,3 +115,31 @@ def test_bad_calibration_input(arm):
     no_truth = Recording(run.t, run.q, run.tau)
     with pytest.raises(ValueError, match="truth"):
         calibrate(arm, [no_truth])
+
+
+def test_coulomb_term_is_found_when_segments_are_reached_both_ways(arm):
+    # a servo lifted into a pose reads high by F_c, one sagged into it low
+    rng = np.random.default_rng(21)
+    true = ServoCalibration(gain=2.0, offset=0.01, direction=-1, coulomb=0.025)
+    runs = []
+    for mass in MASSES:
+        clean = static_recording(arm, POSES, Payload(mass), samples_per_pose=30)
+        motion = np.where(rng.random((len(POSES), arm.nq)) < 0.5, 1.0, -1.0)
+        motion = np.repeat(motion, 30, axis=0)
+        reading = np.column_stack(
+            [
+                true.invert(clean.tau[:, j] + motion[:, j] * true.coulomb)
+                for j in range(2)
+            ]
+        )
+        reading += rng.normal(scale=1e-4, size=reading.shape)
+        runs.append(
+            Recording(clean.t, clean.q, reading, truth=clean.truth, last_motion=motion)
+        )
+    result = calibrate(arm, runs)
+    for name in arm.joint_names:
+        fit = result.calibrations[name]
+        assert fit.coulomb == pytest.approx(0.025, rel=0.05)
+        assert fit.gain == pytest.approx(2.0, rel=0.01)
+        # with the direction known, nothing but the noise is left
+        assert fit.friction < 0.002

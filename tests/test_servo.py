@@ -269,9 +269,26 @@ def test_calibration_apply_invert():
 def test_calibration_dict_round_trip():
     cal = ServoCalibration(gain=1.65, offset=-0.01, friction=0.02, direction=-1)
     d = cal.to_dict()
-    assert d == {"gain": 1.65, "offset": -0.01, "friction": 0.02, "direction": -1}
+    assert d == {
+        "gain": 1.65,
+        "offset": -0.01,
+        "friction": 0.02,
+        "direction": -1,
+        "coulomb": 0.0,
+    }
     assert ServoCalibration.from_dict(d) == cal
     assert ServoCalibration.from_dict({}) == ServoCalibration()
+    # files written before the coulomb term existed still load
+    del d["coulomb"]
+    assert ServoCalibration.from_dict(d) == cal
+
+
+def test_load_torque_follows_the_last_motion():
+    cal = ServoCalibration(gain=2.0, offset=0.1, coulomb=0.03, direction=-1)
+    reading = np.array([-0.2, -0.2, -0.2])
+    np.testing.assert_allclose(cal.load_torque(reading, [1, 0, -1]), [0.47, 0.5, 0.53])
+    with pytest.raises(InvalidInput, match="coulomb"):
+        ServoCalibration(coulomb=-0.01)
 
 
 def test_save_load_round_trip(tmp_path):

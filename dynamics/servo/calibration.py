@@ -41,16 +41,22 @@ class ServoCalibration:
         gain: Correction factor [-] (the paper's 2.4 for the MX-28, 1.65 for
             the AX-18A).
         offset: Joint torque at a zero reading in [N·m].
-        friction: Half-width of the Coulomb friction band in [N·m]: with the
-            joint static, the true joint torque lies within ±friction of the
-            calibrated reading.
+        friction: Half-width of the friction band in [N·m]: with the joint
+            static, the true joint torque lies within ±friction of the
+            calibrated reading (less the ``coulomb`` term, when the direction
+            of the last motion is known).
         direction: +1 if the servo's sense matches the URDF joint axis, else -1.
+        coulomb: Gear Coulomb friction whose sign follows the last motion, in
+            [N·m]: a joint that came to rest moving in direction d (±1) reads
+            ``d·coulomb`` more than its load (lifted into place it reads
+            high, sagged into place low); see :meth:`load_torque`.
     """
 
     gain: float = 1.0
     offset: float = 0.0
     friction: float = 0.0
     direction: int = 1
+    coulomb: float = 0.0
 
     def __post_init__(self) -> None:
         # Normalised to plain floats/ints so to_dict() is always JSON-ready.
@@ -61,6 +67,8 @@ class ServoCalibration:
         if isinstance(self.direction, bool) or self.direction not in (1, -1):
             raise InvalidInput("direction", self.direction, "must be +1 or -1")
         object.__setattr__(self, "direction", int(self.direction))
+        coulomb = _real("coulomb", self.coulomb, non_negative=True)
+        object.__setattr__(self, "coulomb", coulomb)
 
     def apply(self, torque_reading):
         """Joint torque in [N·m] = direction·gain·reading + offset.
@@ -69,6 +77,21 @@ class ServoCalibration:
         """
         arr, scalar = _finite(torque_reading, "torque_reading")
         return _out(self.direction * self.gain * arr + self.offset, scalar)
+
+    def load_torque(self, torque_reading, last_motion):
+        """The joint's load torque [N·m]: :meth:`apply` less ``last_motion·coulomb``.
+
+        Args:
+            torque_reading: Uncalibrated torque in [N·m], servo sense.
+            last_motion: Sign of the joint's last motion (−1, 0, +1), URDF
+                sense (0: unknown, no correction).
+        """
+        arr, scalar = _finite(torque_reading, "torque_reading")
+        motion, _ = _finite(last_motion, "last_motion")
+        return _out(
+            self.direction * self.gain * arr + self.offset - motion * self.coulomb,
+            scalar,
+        )
 
     def invert(self, joint_torque):
         """Servo torque reading in [N·m] that :meth:`apply` maps to the input.
