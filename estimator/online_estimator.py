@@ -64,11 +64,16 @@ class OnlineEstimator:
         arm: The :class:`~dynamics.ArmModel`.
         calibration: Joint name → :class:`ServoCalibration` (missing joints:
             identity), a :class:`CalibrationResult`, or None for identity.
-            Its ``friction`` [N·m] is the Coulomb band of a bias that stays
-            put while the arm holds still: the filter considers it (see
-            :mod:`estimator.online_step`), so the reported std includes what
-            it can do to the estimate and stops shrinking at one pose; moving
-            by more than ``friction_decorrelation`` re-draws it.
+            Its ``coulomb`` [N·m] is the gear friction whose sign follows
+            each joint's last motion: a joint that came to rest moving in
+            direction d reads d·coulomb above its load, and the filter
+            subtracts that (d tracked from q, sample to sample, see
+            ``motion_threshold``). Its ``friction`` [N·m] is the residual
+            band of a bias that stays put while the arm holds still: the
+            filter considers it (see :mod:`estimator.online_step`), so the
+            reported std includes what it can do to the estimate and stops
+            shrinking at one pose; moving by more than
+            ``friction_decorrelation`` re-draws it.
         noise_std: White torque noise σ per joint, scalar or (nq,) [N·m],
             > 0 (not the friction band: that is ``calibration``'s).
         saturation: (nq,) limit of a reading [N·m]; a reading with

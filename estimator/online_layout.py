@@ -127,6 +127,12 @@ STATE_BLOCKS = (
     ("q_ref", "nq", "joint angles where the current friction bias was drawn [rad]"),
     ("draw_torque", "nq", "mean payload torque y over those samples [N·m]"),
     ("draw_regressor", "4·nq", "mean H over them, nq×4 row-major [m²/s², m/s²]"),
+    ("q_last", "nq", "joint angles of the last processed sample [rad]"),
+    (
+        "last_motion",
+        "nq",
+        "d, sign of each joint's last motion (−1, 0, +1; 0 before any) [-]",
+    ),
 )
 
 #: ``output``: the estimate after the step. θ = (m, cx, cy, cz), c = m·c/m.
@@ -164,7 +170,8 @@ INPUT_BLOCKS = (
 PARAM_BLOCKS = (
     ("gain", "nq", "calibration gain [-]"),
     ("offset", "nq", "calibration offset [N·m]"),
-    ("friction", "nq", "Coulomb band half-width [N·m]"),
+    ("friction", "nq", "residual friction band half-width (consider bias) [N·m]"),
+    ("coulomb", "nq", "Coulomb friction along the last motion, d·coulomb [N·m]"),
     ("direction", "nq", "servo sense vs URDF axis (±1)"),
     ("noise_std", "nq", "torque noise σ [N·m]"),
     ("saturation", "nq", "abs(reading) at which it is saturated [N·m] (inf: none)"),
@@ -182,6 +189,7 @@ PARAM_BLOCKS = (
     ("identifiable_ratio", 1, "variance / prior variance below which determined"),
     ("com_min_mass", 1, "mass below which c is NaN [kg]"),
     ("friction_decorrelation", 1, "joint motion re-drawing the friction bias [rad]"),
+    ("motion_threshold", 1, "joint step |q − q_last| that counts as a motion [rad]"),
     ("prior", 4, "π4 before any sample"),
     ("prior_std", 4, "std of the prior, also the reset covariance's"),
 )
@@ -190,7 +198,7 @@ OUTPUT = Layout("output", OUTPUT_BLOCKS)
 
 
 def state_layout(nq: int) -> Layout:
-    """Layout of ``state`` for an arm of nq joints (size 10·nq + 36)."""
+    """Layout of ``state`` for an arm of nq joints (size 12·nq + 36)."""
     return Layout("state", STATE_BLOCKS, nq)
 
 
@@ -200,14 +208,16 @@ def input_layout(nq: int) -> Layout:
 
 
 def param_layout(nq: int) -> Layout:
-    """Layout of ``params`` for an arm of nq joints (size 6·nq + 22)."""
+    """Layout of ``params`` for an arm of nq joints (size 7·nq + 23)."""
     return Layout("params", PARAM_BLOCKS, nq)
 
 
 def initial_state(params, nq: int) -> np.ndarray:
     """The state before any sample: π4 = prior, P = diag(prior_std²), C = 0.
 
-    ``q_ref`` is 0 until the first sample sets it (``started`` = 0 tells).
+    ``q_ref`` and ``q_last`` are 0 until the first sample sets them
+    (``started`` = 0 tells); ``last_motion`` is 0 (no motion seen yet, no
+    direction term) until a later sample moves a joint.
     """
     lay, st = param_layout(nq), state_layout(nq)
     params = np.asarray(params, dtype=float).reshape(-1)

@@ -7,16 +7,37 @@ with χ² innovation gating, CUSUM change detection and valid/settled flags.
 It calls the arm's CasADi twin symbolically, so :class:`OnlineEstimator` and
 an exported FMU run the same arithmetic; there is no Python logic inside.
 
-Measurement, per sample: ``y = τ_cal − τ_arm(q, v, a, base) = H π4 + b + ε``
+Measurement, per sample::
+
+    y = τ_cal − d·coulomb − τ_arm(q, v, a, base) = H π4 + b + ε
+
 with ``τ_cal = direction·gain·reading + offset`` per joint and H the twin's
 regressor's first four columns (the inertia columns, the payload's own
 rotational inertia, are neglected: small against the arm's lever, and static
 poses do not excite them). ε ~ N(0, Rσ), ``Rσ = diag(σ_j²)`` [N·m²], is
-white. b (nq) is gear friction: while the arm holds still a reading sits
-somewhere in its Coulomb band ±friction_j [N·m] and *stays* there, a bias of
-prior covariance ``B = diag(friction_j²/3)`` (uniform in the band) that no
-number of samples averages away. It is a Schmidt–Kalman *consider* state:
-never estimated (b̂ = 0), but ``C = Cov(π4 error, b)`` (4×nq) is kept::
+white. Gear friction enters twice, as a known and as an unknown part:
+
+* The direction term ``d·coulomb`` (nq, elementwise) is its systematic,
+  sign-known part. A joint that came to rest moving in direction d keeps the
+  Coulomb friction acting against that motion, so the motor torque, which
+  the calibrated reading is, is the load torque *plus* d·coulomb: lifted
+  into a pose it reads high, sagged into it (a payload added) low. d is
+  state: per joint the last processed angle q_last and the sign d of the
+  last motion (0 before any). On each processed sample, where
+  ``|q − q_last| > motion_threshold``, d ← sign(q − q_last); then q_last ← q
+  (the first sample only sets q_last). The updated d enters this sample's
+  y, so a joint moving reads its kinetic friction too. Before a joint's
+  first motion (d = 0) nothing is subtracted, though its reading holds
+  ±coulomb: only the band below covers that, so the first samples of a run
+  can be off by up to coulomb (gated, at worst a covariance reset, once the
+  direction is known). With coulomb = 0 the term is an exact zero and the
+  motion history changes nothing.
+* b (nq) is what is left of it: while the arm holds still a reading sits
+  somewhere in the residual band ±friction_j [N·m] around the direction
+  term and *stays* there, a bias of prior covariance
+  ``B = diag(friction_j²/3)`` (uniform in the band) that no number of
+  samples averages away. It is a Schmidt–Kalman *consider* state: never
+  estimated (b̂ = 0), but ``C = Cov(π4 error, b)`` (4×nq) is kept::
 
     S = H P Hᵀ + H C + Cᵀ Hᵀ + B + Rσ       K = (P Hᵀ + C) S⁻¹
     π4 += K ν    P ← P − K (H P + Cᵀ)    C ← C − K (H C + B)
@@ -31,10 +52,12 @@ turn average the friction out. With friction 0, C stays 0: a plain KF.
 
 Per step: bad input (event table in :mod:`estimator.online_layout`, which
 also lays out the four flat vectors) leaves the state as it was but for the
-flagged counter. Otherwise predict ``P += Q·dt`` (each variance capped at the
-prior's by a congruence D P D, C ← D C, which keeps the joint covariance of
-(π4, b) PSD, so the never-observed offset along the joint axes stays
-bounded); re-draw the bias if the arm moved (the first sample sets q_ref);
+flagged counter (q_last and d included: a flagged q is not a motion; a
+gated sample's q is, its torque being the outlier). Otherwise update d and
+q_last; predict ``P += Q·dt`` (each variance capped at the prior's by a
+congruence D P D, C ← D C, which keeps the joint covariance of (π4, b) PSD,
+so the never-observed offset along the joint axes stays bounded); re-draw
+the bias if the arm moved (the first sample sets q_ref);
 innovation ν, S as above (a reading inside the band is no outlier),
 ``NIS = νᵀ S⁻¹ ν``, test ratio NIS/gate. A two-sided CUSUM runs on z, the
 mass correction that a filter reset to P0 would draw from this sample alone,
@@ -139,11 +162,18 @@ def build_step_function(arm) -> ca.Function:
     stand_in[lay_in.base.start + 3] = 1.0
     safe = ca.if_else(flagged, stand_in, inp)
     q, v, a, base = (safe[s] for s in (lay_in.q, lay_in.v, lay_in.a, lay_in.base))
-    # -- measurement model
+    # -- last motion's direction d: sign(q − q_last) where a joint moved
+    # (0/1 arithmetic, exact: d + 0·x = d); the first sample only sets q_last
+    motion = state[st.last_motion]
+    step = q - state[st.q_last]
+    moving = started * (ca.fabs(step) > par[lay_p.motion_threshold])
+    motion = motion + moving * (ca.sign(step) - motion)
+    # -- measurement model: the motor torque less the direction term
     tau_cal = par[lay_p.direction] * par[lay_p.gain] * safe[lay_in.tau]
+    tau_cal = tau_cal + par[lay_p.offset]
     tau_arm = twin.torques(q, v, a, base, ca.DM.zeros(10))[0]
     h = twin.regressor(q, v, a, base)[0][:, :4]
-    y = tau_cal + par[lay_p.offset] - tau_arm  # payload's torques [N·m]
+    y = tau_cal - motion * par[lay_p.coulomb] - tau_arm  # payload's [N·m]
     bias = ca.diag(par[lay_p.friction] ** 2 / 3.0)  # B [N·m²]
     sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
     noise = bias + sigma2
@@ -236,6 +266,7 @@ def build_step_function(arm) -> ca.Function:
     new[st.good_run], new[st.bad_run] = good_run, bad_run
     new[st.reject_run] = run * (1 - change) * (1 - accepted)
     new[st.valid], new[st.settled] = valid, settled
+    new[st.q_last], new[st.last_motion] = q, motion
     new[st.t_change] = ca.if_else(change, safe[lay_in.t], state[st.t_change])
     new[st.residual_rms] = ca.norm_2(residual) / math.sqrt(nq)
     kept = ca.SX(state)

@@ -60,6 +60,16 @@ class OnlineTuning:
             of the AX-18A's 1024 over 300°: well above ±1-tick jitter, so an
             arm holding still never re-draws, and enough travel for the gear
             to re-seat.
+        motion_threshold: Joint step [rad] between consecutive processed
+            samples that counts as a motion and sets the joint's last motion
+            direction d = sign(q − q_last) (the direction term d·coulomb, see
+            :mod:`estimator.online_step`). 1e-6 rad: far below one encoder
+            tick (1.5 mrad on a 4096-count MX-28, 5.1 mrad on the AX-18A), so
+            any tick is a motion, and far above the round-off of converting
+            ticks to radians, so an unchanged count is none. The comparison
+            is sample to sample (q_last ← q every sample): raise it above
+            the jitter if q is filtered or dithers by a tick at rest, knowing
+            that a creep slower than it per sample then goes unseen.
         prior: π4 before any sample: (m [kg], m·cx, m·cy, m·cz [kg·m]).
         prior_std: Its std: 0.5 kg covers the paper's arm's 0.45 kg limit;
             0.05 kg·m a 0.45 kg load 11 cm off the tool frame.
@@ -79,6 +89,7 @@ class OnlineTuning:
     identifiable_ratio: float = 0.01
     com_min_mass: float = 0.02
     friction_decorrelation: float = 0.02
+    motion_threshold: float = 1e-6
     prior: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     prior_std: tuple[float, float, float, float] = (0.5, 0.05, 0.05, 0.05)
 
@@ -104,7 +115,9 @@ def step_parameters(
         arm: The :class:`~dynamics.ArmModel` (joint names and order).
         calibration: Joint name → :class:`ServoCalibration` (or a
             :class:`CalibrationResult`); missing joints get the identity
-            (gain 1, offset 0, friction 0, direction +1).
+            (gain 1, offset 0, friction 0, direction +1, coulomb 0). Its
+            ``coulomb`` is the direction term's friction, ``friction`` the
+            residual band of the consider bias.
         noise_std: White torque noise σ, scalar or (nq,) [N·m], > 0; the
             calibration's friction band is a separate, considered bias.
         saturation: (nq,) reading limits [N·m], or None for +inf (no check).
@@ -128,6 +141,10 @@ def step_parameters(
     params = np.zeros(lay.size)
     for key in ("gain", "offset", "friction", "direction"):
         params[getattr(lay, key)] = [getattr(c, key) for c in cal]
+    coulomb = np.array([getattr(c, "coulomb", 0.0) for c in cal], dtype=float)
+    if not (np.isfinite(coulomb) & (coulomb >= 0)).all():
+        raise InvalidInput("calibration", coulomb.tolist(), "needs coulomb ≥ 0 [N·m]")
+    params[lay.coulomb] = coulomb
     sigma = np.broadcast_to(np.asarray(noise_std, dtype=float), (nq,))
     if not (np.isfinite(sigma) & (sigma > 0)).all():
         raise InvalidInput("noise_std", noise_std, f"needs {nq} values > 0 [N·m]")

@@ -39,9 +39,35 @@ HOVER = BaseMotion.hover().as_vector()
 FRICTION = 0.03  # [N·m], inside the 0.02–0.09 N·m of Dynamixel-class servos
 
 
+#: [N·m] Coulomb friction of the MX-28 (joint 1) and AX-18A (joint 2), as
+#: cosim.servo_model fits them to the paper; unequal, so that at POS(45, 45)
+#: they bias the mass and not only m·cz (see test_direction_term_...).
+COULOMB = np.array([0.0206, 0.0147])
+
+
 def with_friction(arm, friction=FRICTION):
     """A calibration declaring the same Coulomb band on every joint."""
     return {name: ServoCalibration(friction=friction) for name in arm.joint_names}
+
+
+def with_coulomb(arm, coulomb=COULOMB, friction=0.0):
+    """A calibration with the direction term ``coulomb`` (nq,) per joint."""
+    return {
+        name: ServoCalibration(coulomb=c, friction=friction)
+        for name, c in zip(arm.joint_names, coulomb, strict=True)
+    }
+
+
+def motion_signs(q, threshold=1e-6):
+    """d per sample of a sequence of processed q (N, nq), as the step keeps it:
+    0 until a joint moves, then the sign of its last step above threshold."""
+    d, out = np.zeros(q.shape[1]), []
+    for k in range(len(q)):
+        if k:
+            step = q[k] - q[k - 1]
+            d = np.where(np.abs(step) > threshold, np.sign(step), d)
+        out.append(d)
+    return np.array(out)
 
 
 @pytest.fixture(scope="module")
@@ -322,20 +348,35 @@ def test_recording_saturated_samples_are_flagged(arm):
 
 
 # ------------------------------------------------------- one step function
-@pytest.mark.parametrize("friction", [0.0, FRICTION])
-def test_class_equals_the_raw_function(arm, friction):
+@pytest.mark.parametrize(
+    "friction, coulomb",
+    [(0.0, 0.0), (FRICTION, 0.0), (0.0, 1.0), (FRICTION, 1.0)],
+    ids=["plain", "friction", "coulomb", "both"],
+)
+def test_class_equals_the_raw_function(arm, friction, coulomb):
     # The wrapper adds no arithmetic: stepping the casadi Function by hand
-    # (DM in, DM out) gives the very same numbers, bad samples included.
-    t, q, tau = constant_run(arm, Payload(0.0), 60, seed=3)
-    tau[30:] += arm.joint_torques(POS_45_45, payload=Payload(LOAD)) - arm.joint_torques(
-        POS_45_45
-    )
-    q[10, 0], t[20] = np.nan, t[19]  # one non-finite, one repeated time
+    # (DM in, DM out) gives the very same numbers, bad samples included. The
+    # arm moves (joint 1 up, joint 2 down, then back), so d changes sign.
+    rng = np.random.default_rng(3)
+    steps = np.zeros((60, 2))
+    steps[12:17], steps[42:47] = np.radians([0.5, -0.5]), np.radians([-0.5, 0.5])
+    q = POS_45_45 + np.cumsum(steps, axis=0)
     base = BaseMotion.tilted(0.05, -0.1)
-    est = OnlineEstimator(arm, with_friction(arm, friction), noise_std=SIGMA)
+    load = [Payload(LOAD if k >= 30 else 0.0) for k in range(60)]
+    tau = np.array(
+        [
+            arm.joint_torques(qk, base=base, payload=p)
+            for qk, p in zip(q, load, strict=True)
+        ]
+    )
+    tau += coulomb * COULOMB * motion_signs(q) + rng.normal(0.0, SIGMA, (60, 2))
+    t = np.arange(60) * DT
+    q[10, 0], t[20] = np.nan, t[19]  # one non-finite, one repeated time
+    calibration = with_coulomb(arm, coulomb * COULOMB, friction)
+    est = OnlineEstimator(arm, calibration, noise_std=SIGMA)
     fn, params = est.step_function, ca.DM(est.params)
     state = ca.DM(initial_state(est.params, arm.nq))
-    lay = input_layout(arm.nq)
+    lay, st = input_layout(arm.nq), state_layout(arm.nq)
     for k in range(len(t)):
         e = est.update(t[k], q[k], tau[k], base=base)
         x = np.zeros(lay.size)
@@ -353,6 +394,11 @@ def test_class_equals_the_raw_function(arm, friction):
         np.testing.assert_array_equal(e.covariance.ravel(), o[OUTPUT.covariance])
         assert e.events == event_names(int(o[OUTPUT.events]))
         assert (e.valid, e.settled) == (o[OUTPUT.valid] == 1, o[OUTPUT.settled] == 1)
+        if k in (16, 46):  # at the end of each move
+            np.testing.assert_array_equal(est.state[st.q_last], q[k])
+            assert est.state[st.last_motion].tolist() == (
+                [1, -1] if k == 16 else [-1, 1]
+            )
     assert est.n_flagged == 2 and est.estimate.extras["n_changes"] == 1
 
 
@@ -403,9 +449,12 @@ def numpy_filter(arm, params, samples, consider=True):
     equations as written (P ← P − K (H P + Cᵀ), not the step's Joseph form)
     with C ← 0 and q_ref ← q when a joint has moved by more than the
     decorrelation. Both predict as the step does: P += Q·dt, then each
-    variance capped at the prior's by D P D (and C ← D C).
+    variance capped at the prior's by D P D (and C ← D C). Both subtract the
+    direction term d·coulomb, d as :func:`motion_signs` (the params' coulomb
+    and motion_threshold).
     """
     lay, nq = param_layout(arm.nq), arm.nq
+    coulomb, d, q_last = params[lay.coulomb], np.zeros(nq), None
     x, p0 = params[lay.prior].copy(), np.diag(params[lay.prior_std] ** 2)
     rates = [params[lay.process_noise_mass]] + [params[lay.process_noise_moment]] * 3
     bias, noise = (
@@ -414,7 +463,12 @@ def numpy_filter(arm, params, samples, consider=True):
     )
     cov, cross, t_last, q_ref, out = p0.copy(), np.zeros((4, nq)), None, None, []
     for t, q, tau in samples:
-        h, y = arm.payload_regressor(q)[:, :4], tau - arm.joint_torques(q)
+        if q_last is not None:
+            step = q - q_last
+            d = np.where(np.abs(step) > params[lay.motion_threshold], np.sign(step), d)
+        q_last = q
+        y = tau - d * coulomb - arm.joint_torques(q)
+        h = arm.payload_regressor(q)[:, :4]
         if t_last is not None:
             cov = cov + np.diag(np.square(rates)) * (t - t_last)
         scale = np.minimum(1.0, np.sqrt(np.diag(p0) / np.diag(cov)))
@@ -623,15 +677,188 @@ def test_friction_grasp_release_and_no_false_alarm(arm):
         assert e.identifiable[0] == (std < 0.05)
 
 
+# ------------------------------------- friction: the direction term
+def approach(arm, sides, n_hold=250, seed=0):
+    """t, q, tau: POS(45, 45) approached over 5 samples, 1° apart, joint j
+    from below (``sides[j]`` = +1: q rises to it) or above (−1), then held
+    for n_hold samples. A real servo's readings: the load torque plus
+    side·F_c on every sample (the gear friction acts against the motion,
+    and once at rest against the last one), with SIGMA white noise."""
+    sides = np.asarray(sides, dtype=float)
+    ramp = [POS_45_45 - sides * np.radians(1.0) * (5 - k) for k in range(5)]
+    q = np.vstack(ramp + [POS_45_45] * n_hold)
+    rng = np.random.default_rng(seed)
+    tau = np.array([arm.joint_torques(qk, payload=Payload(LOAD)) for qk in q])
+    tau += sides * COULOMB + rng.normal(0.0, SIGMA, tau.shape)
+    return np.arange(len(q)) * DT, q, tau
+
+
+@pytest.mark.parametrize(
+    "sides", [(1, 1), (-1, -1), (1, -1)], ids=["from below", "from above", "mixed"]
+)
+def test_direction_term_removes_the_coulomb_bias(arm, sides):
+    # At POS(45, 45) H's mass column is g·(lever1, lever2) = (1.54, 1.03)
+    # m/s² and m·cz's is −g on both joints: an equal offset on both is all
+    # m·cz, the mass sees (d1·F1 − d2·F2) / 0.51 m/s², 11.6 g for the
+    # servos' 0.0206 and 0.0147 N·m from one side (69 g mixed). Without
+    # the term the estimate converges to that bias, > 8σ off; with it, to
+    # the truth within 3σ. (The first sample's direction is unknown to the
+    # filter, d = 0, so it is read without the term: the samples after it
+    # may be gated, even reset the covariance, before the pose's samples
+    # take over.)
+    t, q, tau = approach(arm, sides)
+    est = OnlineEstimator(arm, with_coulomb(arm), noise_std=SIGMA)
+    fixed = feed(est, t, q, tau)[-1]
+    biased = feed(OnlineEstimator(arm, noise_std=SIGMA), t, q, tau)[-1]
+    h = arm.payload_regressor(POS_45_45)[:, [0, 3]]  # m and m·cz
+    bias = np.linalg.solve(h, np.multiply(sides, COULOMB))[0]  # [kg]
+    assert abs(fixed.mass - LOAD) <= 3.0 * fixed.mass_std
+    assert abs(fixed.com[2]) <= 3.0 * fixed.com_std[2]  # the truth: cz = 0
+    assert abs(bias) > 8.0 * fixed.mass_std
+    assert abs(biased.mass - LOAD - bias) <= 3.0 * biased.mass_std
+    st = state_layout(arm.nq)
+    assert est.state[st.last_motion].tolist() == list(sides)
+    np.testing.assert_array_equal(est.state[st.q_last], POS_45_45)
+
+
+def test_without_coulomb_the_motion_history_changes_nothing(arm):
+    # Two arms at the same pose that differ only in how they came to it
+    # (from below, above, mixed, not at all: the state's d) give the same
+    # estimates, bit for bit, with coulomb 0 (the direction term is an exact
+    # zero) and different ones with it. The band is declared, so C and the
+    # draw's means are live too.
+    t, q, tau = constant_run(arm, Payload(LOAD), 80, seed=12)
+    st, lay = state_layout(arm.nq), input_layout(arm.nq)
+    for coulomb, same in ((0.0, True), (1.0, False)):
+        est = OnlineEstimator(arm, with_coulomb(arm, coulomb * COULOMB, FRICTION))
+        feed(est, t[:40], q[:40], tau[:40])
+        runs = []
+        for d in ([0, 0], [1, 1], [-1, -1], [1, -1]):
+            state = est.state
+            state[st.last_motion] = d
+            outputs = []
+            for k in range(40, 80):
+                x = np.zeros(lay.size)
+                x[lay.t], x[lay.q], x[lay.tau], x[lay.base] = t[k], q[k], tau[k], HOVER
+                state, out = (
+                    np.asarray(r).ravel()
+                    for r in est.step_function(state, x, est.params)
+                )
+                outputs.append(out)
+            assert state[st.last_motion].tolist() == d  # no motion: d kept
+            state[st.last_motion] = 0
+            runs.append((state, np.array(outputs)))
+        for state, outputs in runs[1:]:
+            if same:
+                np.testing.assert_array_equal(state, runs[0][0])
+                np.testing.assert_array_equal(outputs, runs[0][1])
+            else:
+                assert not np.array_equal(
+                    outputs[:, OUTPUT.theta], runs[0][1][:, OUTPUT.theta]
+                )
+
+
+def test_direction_term_in_the_consider_update(arm):
+    # The tour nudges joint 1 alone (0.5° up: d = (+1, 0)), then goes to
+    # (30, 60) (d = (−1, +1)) and (60, 10) (d = (+1, −1)); the readings carry
+    # d·F_c besides the band's draws. The step equals the Schmidt–Kalman
+    # equations in numpy on y = τ_cal − d·coulomb − τ_arm, with d updated
+    # before it is used, and keeps d and q_last as motion_signs says.
+    t, q, tau = pose_tour(arm, seed=4)
+    d = motion_signs(q)
+    assert d[[3, 4, 5, 9]].tolist() == [[0, 0], [1, 0], [-1, 1], [1, -1]]
+    tau = tau + d * COULOMB
+    est = OnlineEstimator(arm, with_coulomb(arm, friction=FRICTION), noise_std=NOISE)
+    reference = numpy_filter(arm, est.params, zip(t, q, tau, strict=True))
+    st = state_layout(arm.nq)
+    for k, (x, cov, cross, q_ref) in enumerate(reference):
+        assert est.update(t[k], q[k], tau[k]).events == ()
+        state = est.state
+        np.testing.assert_allclose(state[st.pi], x, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            state[st.covariance].reshape(4, 4), cov, rtol=1e-8, atol=1e-15
+        )
+        np.testing.assert_allclose(
+            state[st.cross_covariance].reshape(4, arm.nq), cross, rtol=1e-8, atol=1e-15
+        )
+        np.testing.assert_array_equal(state[st.q_ref], q_ref)
+        np.testing.assert_array_equal(state[st.q_last], q[k])
+        np.testing.assert_array_equal(state[st.last_motion], d[k])
+
+
+def test_bad_samples_leave_the_motion_state(arm):
+    # After an approach from below (d = +1) every kind of bad sample comes
+    # with q 0.01 rad lower, a motion down were it used: none may touch d or
+    # q_last (nor anything else but n_flagged). A good sample there then
+    # flips d; a gated one (a torque spike) still counts its motion, since
+    # its q is sound and only its torque is the outlier.
+    t, q, tau = approach(arm, (1, 1), n_hold=30)
+    limit = [2.5 * 1023 / 1024, 1.8 * 1023 / 1024]
+    est = OnlineEstimator(arm, with_coulomb(arm), noise_std=SIGMA, saturation=limit)
+    feed(est, t, q, tau)
+    st, lay = state_layout(arm.nq), input_layout(arm.nq)
+    assert est.state[st.last_motion].tolist() == [1, 1]
+    t_end, lower, tau_end = t[-1], POS_45_45 - 0.01, tau[-1]
+    bad = {
+        "nonfinite tau": (t_end + DT, lower, [np.nan, tau_end[1]]),
+        "nonfinite q": (t_end + DT, [np.nan, lower[1]], tau_end),
+        "repeated time": (t_end, lower, tau_end),
+        "time backwards": (t_end - DT, lower, tau_end),
+        "saturated": (t_end + DT, lower, [tau_end[0], limit[1]]),
+        "malformed": (t_end + DT, lower[:1], tau_end),
+    }
+    for case, sample in bad.items():
+        before = est.state
+        assert est.update(*sample).events != (), case
+        expected = before.copy()
+        expected[st.n_flagged] += 1
+        np.testing.assert_array_equal(est.state, expected, err_msg=case)
+    x = np.zeros(lay.size)  # and a base quaternion off unit norm, raw
+    x[lay.t], x[lay.q], x[lay.tau] = t_end + DT, lower, tau_end
+    x[lay.base] = [0.0, 0.0, 0.0, 0.5, *HOVER[4:]]
+    state_next, _ = est.step_function(est.state, x, est.params)
+    state_next = np.asarray(state_next).ravel()
+    np.testing.assert_array_equal(state_next[st.last_motion], [1, 1])
+    np.testing.assert_array_equal(state_next[st.q_last], POS_45_45)
+    reading = arm.joint_torques(lower, payload=Payload(LOAD)) - COULOMB
+    assert est.update(t_end + DT, lower, reading).events == ()
+    assert est.state[st.last_motion].tolist() == [-1, -1]
+    np.testing.assert_array_equal(est.state[st.q_last], lower)
+    spike = arm.joint_torques(POS_45_45, payload=Payload(LOAD + 0.3)) + COULOMB
+    assert "gated" in est.update(t_end + 2 * DT, POS_45_45, spike).events
+    assert est.state[st.last_motion].tolist() == [1, 1]
+    np.testing.assert_array_equal(est.state[st.q_last], POS_45_45)
+
+
+def test_motion_threshold(arm):
+    # A step within motion_threshold is no motion (d kept) but still moves
+    # q_last, so the comparison is sample to sample; the knob must be > 0.
+    est = OnlineEstimator(
+        arm, with_coulomb(arm), noise_std=SIGMA, motion_threshold=1e-3
+    )
+    st = state_layout(arm.nq)
+    q = POS_45_45.copy()
+    for k, dq in enumerate([[0.0, 0.0], [2e-3, -2e-3], [-5e-4, 5e-4], [0.0, 2e-3]]):
+        q = q + dq
+        est.update(k * DT, q, arm.joint_torques(q, payload=Payload(LOAD)))
+        np.testing.assert_array_equal(est.state[st.q_last], q)
+    assert est.state[st.last_motion].tolist() == [1, 1]
+    assert est.params[param_layout(arm.nq).motion_threshold] == 1e-3
+    with pytest.raises(InvalidInput):
+        OnlineEstimator(arm, motion_threshold=0.0)
+
+
 def test_layouts_grow_with_the_joints():
     # The per-joint state blocks come last: every scalar's index is the same
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 10 * nq + 36 and param_layout(nq).size == 6 * nq + 22
+        assert st.size == 12 * nq + 36 and param_layout(nq).size == 7 * nq + 23
         assert st.cross_covariance == slice(36, 36 + 4 * nq)
         assert (st.t_last, st.valid, st.draw_samples) == (22, 31, 35)
-        assert st.draw_regressor.stop == st.size
+        # the direction term's blocks were appended: older indices stand
+        assert st.draw_regressor.stop == st.size - 2 * nq
+        assert [b[0] for b in st.blocks[-2:]] == ["q_last", "last_motion"]
 
 
 # ----------------------------------------------------------- noise, gate
