@@ -14,11 +14,13 @@ from .exceptions import NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
     calibration_list,
+    gls_normal_equations,
     identifiable_mask,
     marginal_covariance,
     parameter_jacobian,
     point_mass_parameters,
     regression_data,
+    segment_means,
     static_segments,
 )
 from .recording import Recording
@@ -149,7 +151,11 @@ class BatchEstimator:
             raise NotEnoughData(
                 needed, int(usable.sum()), f"{int((~usable).sum())} saturated samples"
             )
-        data = regression_data(self.arm, recording.select(usable))
+        used = recording.select(usable)
+        data = regression_data(self.arm, used)
+        # friction holds each static pose at one draw in its band: a bias
+        # shared by the pose's samples (generalised least squares over poses)
+        self._labels = static_segments(np.asarray(used.q))
         friction = np.array([cal.friction for cal in self.calibrations])
         reading_cal = data.calibrated(self.calibrations)
         if self.fit_calibration:
@@ -179,17 +185,15 @@ class BatchEstimator:
             x, residual = min(fits, key=lambda fit: float(np.sum(w * fit[1] ** 2)))
             starts = [x]
             if self.noise_std is None:
-                variance = np.maximum(
-                    np.mean(residual**2, axis=0) - friction**2 / 3,
-                    1e-12 * (1 + np.mean(target**2)),
-                )
+                variance = self._white_variance(residual, target)
         if self.loss == "huber":
             for _ in range(10):
                 if self.noise_std is None:
                     # the outliers inflate the residuals' RMS: take a robust
                     # scale (the median absolute deviation) instead
-                    mad = 1.4826 * np.median(np.abs(residual), axis=0)
-                    variance = np.maximum(mad**2 - friction**2 / 3, 1e-24)
+                    within = residual - segment_means(residual, self._labels)
+                    mad = 1.4826 * np.median(np.abs(within), axis=0)
+                    variance = np.maximum(mad**2, self._variance_floor(target))
                 sigma = np.sqrt(variance + friction**2 / 3)
                 scaled = np.abs(residual) / sigma
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
@@ -199,6 +203,27 @@ class BatchEstimator:
         return self._estimate(
             x, data, design, residual, variance, friction, weights, recording, usable
         )
+
+    @staticmethod
+    def _variance_floor(target) -> np.ndarray:
+        # noise-free data: keep the weights finite
+        return np.full(target.shape[1], 1e-12 * (1.0 + np.mean(target**2)))
+
+    def _white_variance(self, residual, target) -> np.ndarray:
+        """Per-joint white-noise variance [N²·m²] from residuals within poses.
+
+        Friction moves a whole pose's residuals together; what scatters them
+        around their pose's mean is the noise. With a single sample per pose
+        (a moving arm) there is no "within", and all of it counts as noise.
+        """
+        counts = np.bincount(self._labels)
+        if counts.max() > 1:
+            within = residual - segment_means(residual, self._labels)
+            dof = max(len(residual) - len(counts), 1)
+            variance = np.sum(within**2, axis=0) / dof
+        else:
+            variance = np.mean(residual**2, axis=0)
+        return np.maximum(variance, self._variance_floor(target))
 
     def _initial_guesses(self, data, reading_cal) -> list[np.ndarray]:
         """Starts for the fit: the linear least-squares π, and c at the box centre.
@@ -225,10 +250,10 @@ class BatchEstimator:
         return [np.array(s) for s in starts]
 
     def _solve(self, design, target, weights, variance, friction, start):
-        w = weights / (variance + friction**2 / 3)  # (N, nq)
-        weighted = design * w[:, :, None]
-        hess = np.einsum("kji,kjl->il", weighted, design)
-        grad = np.einsum("kji,kj->i", weighted, target)
+        w = weights / (variance + friction**2 / 3)  # (N, nq), for the cost
+        hess, grad = gls_normal_equations(
+            design, target, weights, variance, friction**2 / 3, self._labels
+        )
         # IPOPT's tolerances are absolute: bring the objective to order one.
         # With this scale it is ½ (RSS − RSS at π = 0) / (RSS at π = 0): from
         # 0 (explains nothing) down to −½ (explains everything).
@@ -292,30 +317,6 @@ class BatchEstimator:
                 step = step / 2
         return x
 
-    @staticmethod
-    def _friction_term(sens, sigma, friction, q) -> np.ndarray:
-        """Extra information-space covariance of a friction bias held per pose.
-
-        While the arm holds a pose a servo's reading sits somewhere in its
-        band ±F and stays there: one bias b_g ~ (0, F²/3) shared by every
-        sample of pose g, a new draw at the next pose. Its effect does not
-        average out within a pose, so the covariance gains
-        ``A⁻¹ [Σ_g G_gᵀ diag(F²/3) G_g − (white part counted in A)] A⁻¹``
-        with ``G_g = Σ_{k∈g} W J_k``; the fit's weights already count F²/3 as
-        white noise once per sample, which is taken back out here.
-        """
-        if not (friction > 0).any():
-            return np.zeros((sens.shape[2], sens.shape[2]))
-        band = friction**2 / 3  # [N²·m²]
-        weighted = sens / (sigma**2)[None, :, None]  # W J_k
-        groups = static_segments(q)
-        term = np.zeros((sens.shape[2], sens.shape[2]))
-        for g in np.unique(groups):
-            gain = weighted[groups == g].sum(axis=0)  # (nq, p)
-            term += gain.T @ (band[:, None] * gain)
-        white = np.einsum("kjp,j,kjl->pl", weighted, band, weighted)
-        return term - white
-
     def _estimate(
         self, x, data, design, residual, variance, friction, weights, recording, usable
     ):
@@ -336,12 +337,18 @@ class BatchEstimator:
         if theta[0] <= 0.0:
             mask_all[1:4] = False  # no mass, no centre of mass
         mask = mask_all[:4] | fixed[:4]
-        info = whitened.T @ whitened
-        # marginal, not conditional: the pseudo-inverse over every column the
-        # data touch, read off where the data determine a component
-        inverse, cond = marginal_covariance(info)
-        bias = self._friction_term(sens, sigma, friction, recording.q[usable])
-        cov = inverse + inverse @ bias @ inverse
+        # the information of the generalised least squares, friction held per
+        # pose included; marginal, not conditional: the pseudo-inverse over
+        # every column the data touch, read off where they determine a value
+        info, _ = gls_normal_equations(
+            sens,
+            np.zeros(sens.shape[:2]),
+            weights,
+            variance,
+            friction**2 / 3,
+            self._labels,
+        )
+        cov, cond = marginal_covariance(info)
         cov[~mask_all, :] = np.nan
         cov[:, ~mask_all] = np.nan
         cov[fixed, :] = 0.0

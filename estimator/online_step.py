@@ -22,10 +22,11 @@ white. Gear friction enters twice, as a known and as an unknown part:
   Coulomb friction acting against that motion, so the motor torque, which
   the calibrated reading is, is the load torque *plus* d·coulomb: lifted
   into a pose it reads high, sagged into it (a payload added) low. d is
-  state: per joint the last processed angle q_last and the sign d of the
-  last motion (0 before any). On each processed sample, where
-  ``|q − q_last| > motion_threshold``, d ← sign(q − q_last); then q_last ← q
-  (the first sample only sets q_last). The updated d enters this sample's
+  state: per joint the angle q_last where d was last set and the sign d of
+  the last motion (0 before any). On each processed sample, where
+  ``|q − q_last| > motion_threshold``, d ← sign(q − q_last) and q_last ← q
+  (a Schmitt trigger: an encoder flickering by one tick is no motion; the
+  first sample only sets q_last). The updated d enters this sample's
   y, so a joint moving reads its kinetic friction too. Before a joint's
   first motion (d = 0) nothing is subtracted, though its reading holds
   ±coulomb: only the band below covers that, so the first samples of a run
@@ -162,12 +163,15 @@ def build_step_function(arm) -> ca.Function:
     stand_in[lay_in.base.start + 3] = 1.0
     safe = ca.if_else(flagged, stand_in, inp)
     q, v, a, base = (safe[s] for s in (lay_in.q, lay_in.v, lay_in.a, lay_in.base))
-    # -- last motion's direction d: sign(q − q_last) where a joint moved
-    # (0/1 arithmetic, exact: d + 0·x = d); the first sample only sets q_last
+    # -- last motion's direction d: sign(q − q_last) where a joint has moved
+    # more than the threshold from where d was last set (a Schmitt trigger:
+    # an encoder flickering by a tick is no motion); 0/1 arithmetic, exact;
+    # the first sample only sets q_last
     motion = state[st.last_motion]
     step = q - state[st.q_last]
     moving = started * (ca.fabs(step) > par[lay_p.motion_threshold])
     motion = motion + moving * (ca.sign(step) - motion)
+    q_ref = state[st.q_last] + (moving + (1 - started)) * step
     # -- measurement model: the motor torque less the direction term
     tau_cal = par[lay_p.direction] * par[lay_p.gain] * safe[lay_in.tau]
     tau_cal = tau_cal + par[lay_p.offset]
@@ -266,7 +270,7 @@ def build_step_function(arm) -> ca.Function:
     new[st.good_run], new[st.bad_run] = good_run, bad_run
     new[st.reject_run] = run * (1 - change) * (1 - accepted)
     new[st.valid], new[st.settled] = valid, settled
-    new[st.q_last], new[st.last_motion] = q, motion
+    new[st.q_last], new[st.last_motion] = q_ref, motion
     new[st.t_change] = ca.if_else(change, safe[lay_in.t], state[st.t_change])
     new[st.residual_rms] = ca.norm_2(residual) / math.sqrt(nq)
     kept = ca.SX(state)

@@ -60,16 +60,14 @@ class OnlineTuning:
             of the AX-18A's 1024 over 300°: well above ±1-tick jitter, so an
             arm holding still never re-draws, and enough travel for the gear
             to re-seat.
-        motion_threshold: Joint step [rad] between consecutive processed
-            samples that counts as a motion and sets the joint's last motion
-            direction d = sign(q − q_last) (the direction term d·coulomb, see
-            :mod:`estimator.online_step`). 1e-6 rad: far below one encoder
-            tick (1.5 mrad on a 4096-count MX-28, 5.1 mrad on the AX-18A), so
-            any tick is a motion, and far above the round-off of converting
-            ticks to radians, so an unchanged count is none. The comparison
-            is sample to sample (q_last ← q every sample): raise it above
-            the jitter if q is filtered or dithers by a tick at rest, knowing
-            that a creep slower than it per sample then goes unseen.
+        motion_threshold: How far [rad] a joint must move from where its
+            last motion direction was set to count as a new motion, setting
+            d = sign(q − q_last) (the direction term d·coulomb, see
+            :mod:`estimator.online_step`). 0.006 rad: more than one AX-18A
+            tick (5.1 mrad) and four MX-28 ticks (1.5 mrad), so an encoder
+            flickering by a tick at rest is no motion, while any real move
+            into a pose is. Motion accumulates (a Schmitt trigger), so a slow
+            creep is seen once it has gone that far.
         prior: π4 before any sample: (m [kg], m·cx, m·cy, m·cz [kg·m]).
         prior_std: Its std: 0.5 kg covers the paper's arm's 0.45 kg limit;
             0.05 kg·m a 0.45 kg load 11 cm off the tool frame.
@@ -89,7 +87,7 @@ class OnlineTuning:
     identifiable_ratio: float = 0.01
     com_min_mass: float = 0.02
     friction_decorrelation: float = 0.02
-    motion_threshold: float = 1e-6
+    motion_threshold: float = 0.006
     prior: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     prior_std: tuple[float, float, float, float] = (0.5, 0.05, 0.05, 0.05)
 

@@ -203,3 +203,48 @@ def marginal_covariance(
     pinv = np.linalg.pinv(scaled, rcond=rtol**2, hermitian=True)
     cov[np.ix_(live, live)] = pinv / np.outer(scale, scale)
     return cov, float(kept[-1] / kept[0])
+
+
+def segment_means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Each row replaced by the mean of its segment's rows (same shape)."""
+    counts = np.bincount(labels)
+    flat = values.reshape(len(values), -1)
+    sums = np.zeros((len(counts), flat.shape[1]))
+    np.add.at(sums, labels, flat)
+    return (sums / counts[:, None])[labels].reshape(values.shape)
+
+
+def gls_normal_equations(design, target, weights, white, held, labels):
+    """Normal equations of least squares with a bias held per segment.
+
+    Per joint j the residuals of one static segment g share a bias of
+    variance ``held_j`` (friction stuck somewhere in its band) on top of
+    white noise of variance ``white_j``: covariance ``white·1 + held·11ᵀ``.
+    Its inverse splits each segment into the scatter around the segment's
+    mean (weight 1/white) and the mean itself (weight n/(white + n·held)),
+    so nothing here cancels numerically.
+
+    Args:
+        design: (N, nq, p) rows. target: (N, nq). weights: (N, nq) per-sample
+            multipliers (robust loss). white, held: (nq,) [N²·m²].
+        labels: (N,) segment of each sample (:func:`static_segments`).
+
+    Returns:
+        (p, p) matrix and (p,) vector: ``H`` and ``g`` of ``½ zᵀHz − gᵀz``.
+    """
+    root = np.sqrt(weights)
+    rows = design * root[:, :, None]
+    values = target * root
+    counts = np.bincount(labels).astype(float)
+    mean_rows = segment_means(rows, labels)
+    mean_values = segment_means(values, labels)
+    d_rows, d_values = rows - mean_rows, values - mean_values
+    hess = np.einsum("kjp,j,kjl->pl", d_rows, 1.0 / white, d_rows)
+    grad = np.einsum("kjp,j,kj->p", d_rows, 1.0 / white, d_values)
+    first = np.unique(labels, return_index=True)[1]  # one row per segment
+    seg_rows, seg_values = mean_rows[first], mean_values[first]
+    n = counts[:, None]
+    seg_weight = n / (white[None, :] + n * held[None, :])  # (G, nq)
+    hess += np.einsum("gjp,gj,gjl->pl", seg_rows, seg_weight, seg_rows)
+    grad += np.einsum("gjp,gj,gj->p", seg_rows, seg_weight, seg_values)
+    return hess, grad

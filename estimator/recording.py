@@ -14,23 +14,32 @@ from dynamics.servo import ServoSpec
 
 from .exceptions import BadSample, BadShape
 
-#: A change of a joint angle larger than this is a motion [rad]: any encoder
-#: tick is (the MX-28's is 0.0015 rad), float noise is not.
-MOTION_THRESHOLD = 1e-6
+#: How far a joint must move from where its last motion was seen to count as
+#: a new motion [rad]: more than one AX-18A tick (0.005 rad) and four MX-28
+#: ticks, so an encoder flickering by a tick at rest is no motion (as in the
+#: online estimator's ``motion_threshold``).
+MOTION_THRESHOLD = 0.006
 
 
 def _motion_direction(q: np.ndarray) -> np.ndarray:
     """Sign of each joint's last motion up to each sample (N, nq): −1, 0, +1.
 
-    0 until a joint has moved. The gear friction of a joint that came to rest
-    keeps acting against this last motion (``ServoCalibration.load_torque``).
+    0 until a joint has moved. A motion is a travel of more than
+    :data:`MOTION_THRESHOLD` from where the last one was seen (a Schmitt
+    trigger). The gear friction of a joint that came to rest keeps acting
+    against this last motion (``ServoCalibration.load_torque``).
     """
-    step = np.diff(q, axis=0, prepend=q[:1])
-    moved = np.abs(step) > MOTION_THRESHOLD
-    index = np.where(moved, np.arange(len(q))[:, None], 0)
-    last = np.maximum.accumulate(index, axis=0)  # sample of the last move
-    sign = np.sign(np.take_along_axis(step, last, axis=0))
-    return np.where(last > 0, sign, 0.0)
+    motion = np.zeros_like(q)
+    if not len(q):
+        return motion
+    ref, d = q[0].copy(), np.zeros(q.shape[1])
+    for k in range(len(q)):
+        step = q[k] - ref
+        moved = np.abs(step) > MOTION_THRESHOLD
+        d = np.where(moved, np.sign(step), d)
+        ref = np.where(moved, q[k], ref)
+        motion[k] = d
+    return motion
 
 
 #: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.

@@ -88,8 +88,11 @@ def test_estimators_accept_the_result_and_its_file(arm, result, tmp_path):
     assert direct.mass == pytest.approx(from_file.mass, rel=1e-12)
     # friction is a bias up to ±F: the estimate is good to a few per cent
     assert direct.mass == pytest.approx(0.2, rel=0.05)
+    # without calibration (the paper's problem) the readings are 2.4× and
+    # 1.65× too small, read backwards: no usable mass
     uncalibrated = BatchEstimator(arm).fit(run)
-    assert not abs(uncalibrated.mass - 0.2) < 0.05  # the paper's problem
+    assert not uncalibrated.valid
+    assert not abs(uncalibrated.mass - 0.2) < 3 * abs(direct.mass - 0.2)
 
 
 def test_per_sample_masses_and_payload_objects(arm):
