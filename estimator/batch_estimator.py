@@ -14,6 +14,7 @@ from .exceptions import NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
     calibration_list,
+    gls_chi2,
     gls_normal_equations,
     identifiable_mask,
     marginal_covariance,
@@ -349,6 +350,11 @@ class BatchEstimator:
             self._labels,
         )
         cov, cond = marginal_covariance(info)
+        # a fit worse than its noise model says (χ²/dof > 1: a calibration
+        # off, a friction band too narrow) widens its covariance accordingly
+        dof = max(residual.size - int(mask_all.sum()), 1)
+        chi2 = gls_chi2(residual, weights, variance, friction**2 / 3, self._labels)
+        cov = cov * max(1.0, chi2 / dof)
         cov[~mask_all, :] = np.nan
         cov[:, ~mask_all] = np.nan
         cov[fixed, :] = 0.0
@@ -357,6 +363,7 @@ class BatchEstimator:
         converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         extras = {
             "solver_status": status,
+            "chi2_per_dof": chi2 / dof,
             "rank": rank,
             "noise_std": np.sqrt(variance),
             "dropped_saturated": int((~usable).sum()),

@@ -214,6 +214,18 @@ def segment_means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
     return (sums / counts[:, None])[labels].reshape(values.shape)
 
 
+def gls_chi2(residual, weights, white, held, labels) -> float:
+    """``rᵀ Σ⁻¹ r`` under the model of :func:`gls_normal_equations`."""
+    r = residual * np.sqrt(weights)
+    counts = np.bincount(labels).astype(float)
+    mean = segment_means(r, labels)
+    within = np.sum((r - mean) ** 2 / white[None, :])
+    first = np.unique(labels, return_index=True)[1]
+    n = counts[:, None]
+    between = np.sum(n * mean[first] ** 2 / (white[None, :] + n * held[None, :]))
+    return float(within + between)
+
+
 def gls_normal_equations(design, target, weights, white, held, labels):
     """Normal equations of least squares with a bias held per segment.
 

@@ -89,10 +89,10 @@ def test_estimators_accept_the_result_and_its_file(arm, result, tmp_path):
     # friction is a bias up to ±F: the estimate is good to a few per cent
     assert direct.mass == pytest.approx(0.2, rel=0.05)
     # without calibration (the paper's problem) the readings are 2.4× and
-    # 1.65× too small, read backwards: no usable mass
+    # 1.65× too small and read backwards: the fit is off, and its χ² says so
     uncalibrated = BatchEstimator(arm).fit(run)
-    assert not uncalibrated.valid
-    assert not abs(uncalibrated.mass - 0.2) < 3 * abs(direct.mass - 0.2)
+    assert uncalibrated.extras["chi2_per_dof"] > 100
+    assert abs(uncalibrated.mass - 0.2) < 3 * uncalibrated.mass_std
 
 
 def test_per_sample_masses_and_payload_objects(arm):
