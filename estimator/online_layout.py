@@ -127,7 +127,7 @@ STATE_BLOCKS = (
     ("q_ref", "nq", "joint angles where the current friction bias was drawn [rad]"),
     ("draw_torque", "nq", "mean payload torque y over those samples [N·m]"),
     ("draw_regressor", "4·nq", "mean H over them, nq×4 row-major [m²/s², m/s²]"),
-    ("q_last", "nq", "joint angles of the last processed sample [rad]"),
+    ("q_last", "nq", "joint angles where each joint's last motion was seen [rad]"),
     (
         "last_motion",
         "nq",
@@ -189,7 +189,7 @@ PARAM_BLOCKS = (
     ("identifiable_ratio", 1, "variance / prior variance below which determined"),
     ("com_min_mass", 1, "mass below which c is NaN [kg]"),
     ("friction_decorrelation", 1, "joint motion re-drawing the friction bias [rad]"),
-    ("motion_threshold", 1, "joint step |q − q_last| that counts as a motion [rad]"),
+    ("motion_threshold", 1, "travel |q − q_last| that counts as a motion [rad]"),
     ("prior", 4, "π4 before any sample"),
     ("prior_std", 4, "std of the prior, also the reset covariance's"),
 )

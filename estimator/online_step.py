@@ -171,7 +171,7 @@ def build_step_function(arm) -> ca.Function:
     step = q - state[st.q_last]
     moving = started * (ca.fabs(step) > par[lay_p.motion_threshold])
     motion = motion + moving * (ca.sign(step) - motion)
-    q_ref = state[st.q_last] + (moving + (1 - started)) * step
+    q_seen = ca.if_else(moving + (1 - started), q, state[st.q_last])
     # -- measurement model: the motor torque less the direction term
     tau_cal = par[lay_p.direction] * par[lay_p.gain] * safe[lay_in.tau]
     tau_cal = tau_cal + par[lay_p.offset]
@@ -270,7 +270,7 @@ def build_step_function(arm) -> ca.Function:
     new[st.good_run], new[st.bad_run] = good_run, bad_run
     new[st.reject_run] = run * (1 - change) * (1 - accepted)
     new[st.valid], new[st.settled] = valid, settled
-    new[st.q_last], new[st.last_motion] = q_ref, motion
+    new[st.q_last], new[st.last_motion] = q_seen, motion
     new[st.t_change] = ca.if_else(change, safe[lay_in.t], state[st.t_change])
     new[st.residual_rms] = ca.norm_2(residual) / math.sqrt(nq)
     kept = ca.SX(state)

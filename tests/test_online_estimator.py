@@ -27,7 +27,7 @@ from estimator.online_layout import (
     param_layout,
     state_layout,
 )
-from estimator.online_tuning import chi2_quantile
+from estimator.online_tuning import OnlineTuning, chi2_quantile
 from estimator.recording import Recording
 
 RATE = 50.0  # [Hz], the paper's loop
@@ -58,16 +58,20 @@ def with_coulomb(arm, coulomb=COULOMB, friction=0.0):
     }
 
 
-def motion_signs(q, threshold=1e-6):
-    """d per sample of a sequence of processed q (N, nq), as the step keeps it:
-    0 until a joint moves, then the sign of its last step above threshold."""
-    d, out = np.zeros(q.shape[1]), []
-    for k in range(len(q)):
-        if k:
-            step = q[k] - q[k - 1]
-            d = np.where(np.abs(step) > threshold, np.sign(step), d)
-        out.append(d)
-    return np.array(out)
+def motion_signs(q, threshold=OnlineTuning.motion_threshold):
+    """d and q_last per sample of a sequence of processed q (N, nq), as the
+    step keeps them (a Schmitt trigger): the first sample sets q_last; then
+    where |q − q_last| > threshold, d ← sign(q − q_last) and q_last ← q, and
+    elsewhere both are kept. So d is 0 until a joint has moved more than the
+    threshold in all, and a flicker smaller than it changes nothing."""
+    d, q_last, signs, lasts = np.zeros(q.shape[1]), q[0], [], []
+    for qk in q:
+        step = qk - q_last
+        moved = np.abs(step) > threshold
+        d, q_last = np.where(moved, np.sign(step), d), np.where(moved, qk, q_last)
+        signs.append(d)
+        lasts.append(q_last)
+    return np.array(signs), np.array(lasts)
 
 
 @pytest.fixture(scope="module")
@@ -356,11 +360,18 @@ def test_recording_saturated_samples_are_flagged(arm):
 def test_class_equals_the_raw_function(arm, friction, coulomb):
     # The wrapper adds no arithmetic: stepping the casadi Function by hand
     # (DM in, DM out) gives the very same numbers, bad samples included. The
-    # arm moves (joint 1 up, joint 2 down, then back), so d changes sign.
+    # arm moves (joint 1 up, joint 2 down, then back) in steps of 0.25°
+    # (4.4 mrad, under motion_threshold one by one, over it two at a time),
+    # so d changes sign and q_last lags behind q as motion_signs says.
     rng = np.random.default_rng(3)
     steps = np.zeros((60, 2))
-    steps[12:17], steps[42:47] = np.radians([0.5, -0.5]), np.radians([-0.5, 0.5])
+    steps[12:17], steps[42:47] = np.radians([0.25, -0.25]), np.radians([-0.25, 0.25])
     q = POS_45_45 + np.cumsum(steps, axis=0)
+    # the flagged samples (10 and 20, below) hold still, so the reference
+    # over all rows is that over the processed ones
+    d, q_last = motion_signs(q)
+    assert d[15].tolist() == [1, -1] and d[46].tolist() == [-1, 1]
+    assert (q_last[16] != q[16]).all()  # its last step was under the threshold
     base = BaseMotion.tilted(0.05, -0.1)
     load = [Payload(LOAD if k >= 30 else 0.0) for k in range(60)]
     tau = np.array(
@@ -369,7 +380,7 @@ def test_class_equals_the_raw_function(arm, friction, coulomb):
             for qk, p in zip(q, load, strict=True)
         ]
     )
-    tau += coulomb * COULOMB * motion_signs(q) + rng.normal(0.0, SIGMA, (60, 2))
+    tau += coulomb * COULOMB * d + rng.normal(0.0, SIGMA, (60, 2))
     t = np.arange(60) * DT
     q[10, 0], t[20] = np.nan, t[19]  # one non-finite, one repeated time
     calibration = with_coulomb(arm, coulomb * COULOMB, friction)
@@ -394,11 +405,8 @@ def test_class_equals_the_raw_function(arm, friction, coulomb):
         np.testing.assert_array_equal(e.covariance.ravel(), o[OUTPUT.covariance])
         assert e.events == event_names(int(o[OUTPUT.events]))
         assert (e.valid, e.settled) == (o[OUTPUT.valid] == 1, o[OUTPUT.settled] == 1)
-        if k in (16, 46):  # at the end of each move
-            np.testing.assert_array_equal(est.state[st.q_last], q[k])
-            assert est.state[st.last_motion].tolist() == (
-                [1, -1] if k == 16 else [-1, 1]
-            )
+        np.testing.assert_array_equal(est.state[st.q_last], q_last[k])
+        np.testing.assert_array_equal(est.state[st.last_motion], d[k])
     assert est.n_flagged == 2 and est.estimate.extras["n_changes"] == 1
 
 
@@ -450,8 +458,9 @@ def numpy_filter(arm, params, samples, consider=True):
     with C ← 0 and q_ref ← q when a joint has moved by more than the
     decorrelation. Both predict as the step does: P += Q·dt, then each
     variance capped at the prior's by D P D (and C ← D C). Both subtract the
-    direction term d·coulomb, d as :func:`motion_signs` (the params' coulomb
-    and motion_threshold).
+    direction term d·coulomb, d updated before it is used as
+    :func:`motion_signs` does (a Schmitt trigger; the params' coulomb and
+    motion_threshold).
     """
     lay, nq = param_layout(arm.nq), arm.nq
     coulomb, d, q_last = params[lay.coulomb], np.zeros(nq), None
@@ -463,10 +472,11 @@ def numpy_filter(arm, params, samples, consider=True):
     )
     cov, cross, t_last, q_ref, out = p0.copy(), np.zeros((4, nq)), None, None, []
     for t, q, tau in samples:
-        if q_last is not None:
-            step = q - q_last
-            d = np.where(np.abs(step) > params[lay.motion_threshold], np.sign(step), d)
-        q_last = q
+        if q_last is None:
+            q_last = q
+        moved = np.abs(q - q_last) > params[lay.motion_threshold]
+        d = np.where(moved, np.sign(q - q_last), d)
+        q_last = np.where(moved, q, q_last)
         y = tau - d * coulomb - arm.joint_torques(q)
         h = arm.payload_regressor(q)[:, :4]
         if t_last is not None:
@@ -495,10 +505,13 @@ def numpy_filter(arm, params, samples, consider=True):
 
 
 def pose_tour(arm, seed, friction=FRICTION):
-    """t, q, tau: 13 samples over three poses, with a 0.5° nudge (under the
-    decorrelation) at the first and a new draw in the band at each pose."""
+    """t, q, tau: 13 samples over three poses, with a 0.5° nudge of joint 1
+    (under the decorrelation) at the first, in two 0.25° steps (4.4 mrad,
+    under motion_threshold, 8.7 mrad together: over it), and a new draw in
+    the band at each pose."""
     rng = np.random.default_rng(seed)
-    degrees = [(45, 45)] * 4 + [(45.5, 45)] + [(30, 60)] * 4 + [(60, 10)] * 4
+    degrees = [(45, 45)] * 3 + [(45.25, 45), (45.5, 45)]
+    degrees += [(30, 60)] * 4 + [(60, 10)] * 4
     q = np.radians(degrees)
     draws = rng.uniform(-friction, friction, (3, 2))[[0] * 5 + [1] * 4 + [2] * 4]
     tau = np.array(
@@ -678,14 +691,21 @@ def test_friction_grasp_release_and_no_false_alarm(arm):
 
 
 # ------------------------------------- friction: the direction term
+#: [rad] step of a slow approach (0.2 rad/s at 50 Hz): under the default
+#: motion_threshold (6 mrad), two of them over it
+CREEP = 0.004
+
+
 def approach(arm, sides, n_hold=250, seed=0):
-    """t, q, tau: POS(45, 45) approached over 5 samples, 1° apart, joint j
-    from below (``sides[j]`` = +1: q rises to it) or above (−1), then held
-    for n_hold samples. A real servo's readings: the load torque plus
-    side·F_c on every sample (the gear friction acts against the motion,
-    and once at rest against the last one), with SIGMA white noise."""
+    """t, q, tau: POS(45, 45) approached over 6 samples, CREEP apart (0.024
+    rad in all), joint j from below (``sides[j]`` = +1: q rises to it) or
+    above (−1), then held for n_hold samples: d is set on every second step,
+    the last landing on the pose (so q_last ends there). A real servo's
+    readings: the load torque plus side·F_c on every sample (the gear
+    friction acts against the motion, and once at rest against the last
+    one), with SIGMA white noise."""
     sides = np.asarray(sides, dtype=float)
-    ramp = [POS_45_45 - sides * np.radians(1.0) * (5 - k) for k in range(5)]
+    ramp = [POS_45_45 - sides * CREEP * (6 - k) for k in range(6)]
     q = np.vstack(ramp + [POS_45_45] * n_hold)
     rng = np.random.default_rng(seed)
     tau = np.array([arm.joint_torques(qk, payload=Payload(LOAD)) for qk in q])
@@ -702,11 +722,14 @@ def test_direction_term_removes_the_coulomb_bias(arm, sides):
     # m·cz, the mass sees (d1·F1 − d2·F2) / 0.51 m/s², 11.6 g for the
     # servos' 0.0206 and 0.0147 N·m from one side (69 g mixed). Without
     # the term the estimate converges to that bias, > 8σ off; with it, to
-    # the truth within 3σ. (The first sample's direction is unknown to the
-    # filter, d = 0, so it is read without the term: the samples after it
-    # may be gated, even reset the covariance, before the pose's samples
-    # take over.)
+    # the truth within 3σ. (Until a joint has moved more than
+    # motion_threshold its direction is unknown to the filter, d = 0: the
+    # first two samples of the creeping approach are read without the term,
+    # so the samples after them may be gated, even reset the covariance,
+    # before the pose's samples take over.)
     t, q, tau = approach(arm, sides)
+    d, _ = motion_signs(q)
+    assert not d[:2].any() and (d[2:] == sides).all()
     est = OnlineEstimator(arm, with_coulomb(arm), noise_std=SIGMA)
     fixed = feed(est, t, q, tau)[-1]
     biased = feed(OnlineEstimator(arm, noise_std=SIGMA), t, q, tau)[-1]
@@ -759,14 +782,16 @@ def test_without_coulomb_the_motion_history_changes_nothing(arm):
 
 
 def test_direction_term_in_the_consider_update(arm):
-    # The tour nudges joint 1 alone (0.5° up: d = (+1, 0)), then goes to
-    # (30, 60) (d = (−1, +1)) and (60, 10) (d = (+1, −1)); the readings carry
-    # d·F_c besides the band's draws. The step equals the Schmidt–Kalman
-    # equations in numpy on y = τ_cal − d·coulomb − τ_arm, with d updated
-    # before it is used, and keeps d and q_last as motion_signs says.
+    # The tour nudges joint 1 alone (0.25° up: under motion_threshold, d = 0
+    # and q_last kept; 0.25° more: d = (+1, 0)), then goes to (30, 60)
+    # (d = (−1, +1)) and (60, 10) (d = (+1, −1)); the readings carry d·F_c
+    # besides the band's draws. The step equals the Schmidt–Kalman equations
+    # in numpy on y = τ_cal − d·coulomb − τ_arm, with d updated before it is
+    # used, and keeps d and q_last as motion_signs says.
     t, q, tau = pose_tour(arm, seed=4)
-    d = motion_signs(q)
+    d, q_last = motion_signs(q)
     assert d[[3, 4, 5, 9]].tolist() == [[0, 0], [1, 0], [-1, 1], [1, -1]]
+    np.testing.assert_array_equal(q_last[3], q[0])  # the first 0.25°: no motion
     tau = tau + d * COULOMB
     est = OnlineEstimator(arm, with_coulomb(arm, friction=FRICTION), noise_std=NOISE)
     reference = numpy_filter(arm, est.params, zip(t, q, tau, strict=True))
@@ -782,13 +807,14 @@ def test_direction_term_in_the_consider_update(arm):
             state[st.cross_covariance].reshape(4, arm.nq), cross, rtol=1e-8, atol=1e-15
         )
         np.testing.assert_array_equal(state[st.q_ref], q_ref)
-        np.testing.assert_array_equal(state[st.q_last], q[k])
+        np.testing.assert_array_equal(state[st.q_last], q_last[k])
         np.testing.assert_array_equal(state[st.last_motion], d[k])
 
 
 def test_bad_samples_leave_the_motion_state(arm):
     # After an approach from below (d = +1) every kind of bad sample comes
-    # with q 0.01 rad lower, a motion down were it used: none may touch d or
+    # with q 0.01 rad lower (over the 0.006 rad motion_threshold from
+    # q_last, the pose), a motion down were it used: none may touch d or
     # q_last (nor anything else but n_flagged). A good sample there then
     # flips d; a gated one (a torque spike) still counts its motion, since
     # its q is sound and only its torque is the outlier.
@@ -831,20 +857,39 @@ def test_bad_samples_leave_the_motion_state(arm):
 
 
 def test_motion_threshold(arm):
-    # A step within motion_threshold is no motion (d kept) but still moves
-    # q_last, so the comparison is sample to sample; the knob must be > 0.
+    # A Schmitt trigger: q_last is where d was last set, and only a travel
+    # of more than motion_threshold from it is a motion. With the knob at
+    # 0.01 rad (not the default 6 mrad, so that it is seen to be used): the
+    # first sample only sets q_last; 5 and then 4 mrad (9 mrad in all,
+    # over the default) change neither d nor q_last; 3 mrad more (12 mrad)
+    # set d = (+1, −1) and q_last ← q. A flicker of ±8 mrad around there
+    # (16 mrad from sample to sample, so it would be a motion each time if
+    # compared sample to sample) never changes d, nor q_last. The knob must
+    # be > 0.
     est = OnlineEstimator(
-        arm, with_coulomb(arm), noise_std=SIGMA, motion_threshold=1e-3
+        arm, with_coulomb(arm), noise_std=SIGMA, motion_threshold=0.01
     )
-    st = state_layout(arm.nq)
-    q = POS_45_45.copy()
-    for k, dq in enumerate([[0.0, 0.0], [2e-3, -2e-3], [-5e-4, 5e-4], [0.0, 2e-3]]):
-        q = q + dq
+    assert est.params[param_layout(arm.nq).motion_threshold] == 0.01
+    st, sign = state_layout(arm.nq), np.array([1.0, -1.0])
+
+    def update(k, q):
         est.update(k * DT, q, arm.joint_torques(q, payload=Payload(LOAD)))
-        np.testing.assert_array_equal(est.state[st.q_last], q)
-    assert est.state[st.last_motion].tolist() == [1, 1]
-    assert est.params[param_layout(arm.nq).motion_threshold] == 1e-3
-    with pytest.raises(InvalidInput):
+        return est.state[st.last_motion].tolist(), est.state[st.q_last]
+
+    assert update(0, POS_45_45)[0] == [0, 0]
+    for k, travel in enumerate([0.005, 0.009], start=1):  # (a) under it
+        d, q_last = update(k, POS_45_45 + sign * travel)
+        assert d == [0, 0]
+        np.testing.assert_array_equal(q_last, POS_45_45)
+    moved = POS_45_45 + sign * 0.012  # (b) the small steps add up to over it
+    d, q_last = update(3, moved)
+    assert d == [1, -1]
+    np.testing.assert_array_equal(q_last, moved)
+    for k in range(4, 12):  # (c) a flicker back and forth, under it
+        d, q_last = update(k, moved + sign * 0.008 * (-1) ** k)
+        assert d == [1, -1]
+        np.testing.assert_array_equal(q_last, moved)
+    with pytest.raises(InvalidInput):  # (d)
         OnlineEstimator(arm, motion_threshold=0.0)
 
 
