@@ -40,8 +40,9 @@ def simulate(
 ) -> Recording:
     """Simulate ``scenario`` and return what the servo bus would have read.
 
-    The recording's ``q`` and ``tau`` are decoded from the simulated Present
-    Position and Present Load registers with the datasheet conversion only
+    The recording's ``q``, ``tau`` and ``v`` are decoded from the simulated
+    Present Position, Present Load and Present Speed registers with the
+    datasheet conversion only (``a`` is the speed's backward difference)
     (no calibration: what a user's servos give); the raw registers are kept in
     ``recording.raw``; ``recording.base`` is the UAV's motion (what its IMU and
     attitude estimate report); ``recording.truth`` holds ``mass`` (N,) [kg],
@@ -99,7 +100,7 @@ def simulate(
     stage_index = -1
     n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
     read_times = np.arange(n_reads) / scenario.rate
-    keys = ("ticks", "load", "tau", "q", "stuck", "base", "stage")
+    keys = ("ticks", "load", "speed", "tau", "q", "stuck", "base", "stage")
     rows = {key: [] for key in keys}
     next_read = 0
     n_steps = int(np.ceil((scenario.duration + scenario.settle) / step))
@@ -123,17 +124,33 @@ def simulate(
             mass, rhs + motor - viscous * v, v, step, coulomb, stiction
         )
         history.append(
-            (t, ticks, duty, motor + friction - viscous * v, q.copy(), held, base, k)
+            (
+                t,
+                ticks,
+                duty,
+                motor + friction - viscous * v,
+                q.copy(),
+                held,
+                base,
+                k,
+                v_next,
+            )
         )
         while next_read < n_reads and t + 1e-12 >= read_times[next_read]:
             old = history[0] if latency > 0 else history[-1]
             for entry in history:
                 if entry[0] <= t - latency + 1e-12:
                     old = entry
-            _, r_ticks, r_duty, _, _, _, _, _ = old
+            _, r_ticks, r_duty, _, _, _, _, _, r_speed = old
             rows["ticks"].append(r_ticks)
             rows["load"].append(_load_register(r_duty, rng, servos))
-            _, _, _, applied, q_true, stuck, b, kk = history[-1]
+            rows["speed"].append(
+                [
+                    sp.rad_s_to_speed_register(w)
+                    for sp, w in zip(specs, r_speed, strict=True)
+                ]
+            )
+            _, _, _, applied, q_true, stuck, b, kk, _ = history[-1]
             rows["tau"].append(applied)
             rows["q"].append(q_true)
             rows["stuck"].append(stuck)
@@ -158,6 +175,7 @@ def simulate(
         specs,
         np.array(rows["ticks"]),
         load_register=np.array(rows["load"]),
+        speed_register=np.array(rows["speed"]),
         voltage=servos[0].voltage,
         base=np.array(rows["base"]),
         truth=truth,

@@ -182,8 +182,7 @@ class BatchEstimator:
                 self._solve(design, target, weights, variance, friction, start)
                 for start in starts
             ]
-            w = 1.0 / (variance + friction**2 / 3)
-            x, residual = min(fits, key=lambda fit: float(np.sum(w * fit[1] ** 2)))
+            x, residual, _ = min(fits, key=lambda fit: fit[2])
             starts = [x]
             if self.noise_std is None:
                 variance = self._white_variance(residual, target)
@@ -198,7 +197,7 @@ class BatchEstimator:
                 sigma = np.sqrt(variance + friction**2 / 3)
                 scaled = np.abs(residual) / sigma
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
-                x, residual = self._solve(
+                x, residual, _ = self._solve(
                     design, target, weights, variance, friction, x
                 )
         return self._estimate(
@@ -251,7 +250,7 @@ class BatchEstimator:
         return [np.array(s) for s in starts]
 
     def _solve(self, design, target, weights, variance, friction, start):
-        w = weights / (variance + friction**2 / 3)  # (N, nq), for the cost
+        w = weights / (variance + friction**2 / 3)  # (N, nq), for the scale
         hess, grad = gls_normal_equations(
             design, target, weights, variance, friction**2 / 3, self._labels
         )
@@ -274,40 +273,38 @@ class BatchEstimator:
         )
         x = np.asarray(sol["x"]).ravel()
         self._status = self._solver.stats()["return_status"]
-        x = self._polish(x, design, target, w, lo, hi)
+        x = self._polish(x, hess, grad, lo, hi)
         z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
         residual = target - design @ z
-        return x, residual
+        return x, residual, float(0.5 * z @ hess @ z - grad @ z)
 
-    def _polish(self, x, design, target, w, lo, hi, steps: int = 3):
+    def _polish(self, x, hess, grad, lo, hi, steps: int = 3):
         """Gauss–Newton steps on the variables off their bounds.
 
-        IPOPT stops at its tolerance; a few exact steps on the (tiny) problem
-        take the free variables to the optimum to round-off. A step is kept
-        only if it lowers the cost (halved until it does): along a direction
-        the data barely see, a full step could jump anywhere.
+        IPOPT stops at its tolerance; a few exact steps on the same quadratic
+        in z (``½ zᵀHz − gᵀz``) take the free variables to the optimum to
+        round-off. A step is kept only if it lowers the cost (halved until it
+        does): along a direction the data barely see, a full step could jump
+        anywhere.
         """
-        root_w = np.sqrt(w)
+
+        def z_of(x):
+            return np.concatenate([point_mass_parameters(x[:4]), x[4:]])
 
         def cost(x):
-            z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
-            return float(np.sum(((target - design @ z) * root_w) ** 2))
+            z = z_of(x)
+            return float(0.5 * z @ hess @ z - grad @ z)
 
         for _ in range(steps):
             free = (x > lo + 1e-9) & (x < hi - 1e-9)
             if not free.any():
                 break
-            z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
-            jac = np.zeros((len(z), len(x)))
+            jac = np.zeros((len(z_of(x)), len(x)))
             jac[:10, :4] = parameter_jacobian(x[:4])
             jac[10:, 4:] = np.eye(len(x) - 4)
-            sens = (design @ jac) * root_w[:, :, None]
-            resid = (target - design @ z) * root_w
-            step, *_ = np.linalg.lstsq(
-                sens[:, :, free].reshape(-1, int(free.sum())),
-                resid.reshape(-1),
-                rcond=1e-10,
-            )
+            jac = jac[:, free]
+            gradient = jac.T @ (hess @ z_of(x) - grad)
+            step = -np.linalg.lstsq(jac.T @ hess @ jac, gradient, rcond=1e-12)[0]
             before = cost(x)
             for _ in range(20):
                 trial = x.copy()

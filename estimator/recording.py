@@ -233,6 +233,7 @@ class Recording:
         load=None,
         *,
         load_register=None,
+        speed_register=None,
         voltage=12.0,
         on_bad: str = "raise",
         **kwargs,
@@ -246,6 +247,9 @@ class Recording:
             load: ROS ``MotorState.load`` (N, nq): signed fraction of stall
                 torque, as the ``dynamixel_motor`` driver publishes it.
             load_register: Or the raw Present Load register (N, nq), 0–2047.
+            speed_register: Present Speed (N, nq), 0–2047, if read: gives
+                ``v``, and ``a`` as its backward difference (causal, what an
+                online estimator can do too; 0 at the first sample).
             voltage: Supply voltage [V] (scalar or (N,)), for the stall torque.
             on_bad: ``"raise"``: the first bad sample raises
                 :class:`BadSample` naming its index and field; ``"drop"``:
@@ -269,6 +273,12 @@ class Recording:
             if arr.shape != (n, len(servos)):
                 raise BadShape(name, arr.shape, f"({n}, {len(servos)})")
         volts = np.broadcast_to(np.asarray(voltage, dtype=float), (n,))
+        speeds = None
+        if speed_register is not None:
+            speeds = np.asarray(speed_register, dtype=float)
+            if speeds.shape != (n, len(servos)):
+                raise BadShape("speed_register", speeds.shape, f"({n}, {len(servos)})")
+        speed = np.zeros((n, len(servos)))
         q = np.full((n, len(servos)), np.nan)
         tau = np.full((n, len(servos)), np.nan)
         fraction = np.full((n, len(servos)), np.nan)
@@ -288,6 +298,12 @@ class Recording:
                     tau[k, j] = servo.fraction_to_torque(fraction[k, j], volts[k])
                 except DynamicsError as exc:
                     dropped.append((k, f"{field_name}[{j}]", str(exc)))
+                    continue
+                if speeds is not None:
+                    try:
+                        speed[k, j] = servo.speed_register_to_rad_s(speeds[k, j])
+                    except DynamicsError as exc:
+                        dropped.append((k, f"speed_register[{j}]", str(exc)))
         if not np.isfinite(t).all():
             k = int(np.flatnonzero(~np.isfinite(t))[0])
             dropped.append((k, "t", "NaN or inf"))
@@ -325,6 +341,16 @@ class Recording:
         base = kwargs.get("base")
         if base is not None and not isinstance(base, BaseMotion):
             kwargs["base"] = np.asarray(base)[keep]
+        if speeds is not None:
+            raw["speed_register"] = speeds[keep]
+            v = speed[keep]
+            if kwargs.get("v") is None:
+                kwargs["v"] = v
+            if kwargs.get("a") is None:
+                dt = np.diff(t[keep])[:, None]
+                kwargs["a"] = np.vstack(
+                    [np.zeros((1, v.shape[1])), np.diff(v, axis=0) / dt]
+                )
         return cls(
             t=t[keep],
             q=q[keep],

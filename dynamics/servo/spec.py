@@ -76,6 +76,7 @@ class ServoSpec:
         gear_ratio: Gearbox reduction [-].
         mass_kg: Servo mass in [kg].
         size_m: Case width, height, depth in [m].
+        rpm_per_speed_unit: Present Speed resolution in [rpm/unit].
     """
 
     name: str
@@ -87,6 +88,7 @@ class ServoSpec:
     gear_ratio: float
     mass_kg: float
     size_m: tuple[float, float, float]
+    rpm_per_speed_unit: float = 0.114
 
     def __post_init__(self) -> None:
         # np.interp silently gives nonsense for unsorted points.
@@ -166,6 +168,30 @@ class ServoSpec:
             slope = (torques[j] - torques[i]) / (volts[j] - volts[i])
             torque = np.where(outside, torques[i] + slope * (arr - volts[i]), torque)
         return _out(torque, scalar)
+
+    def speed_register_to_rad_s(self, raw):
+        """Present Speed (address 38) as a joint speed [rad/s].
+
+        0–1023 is CCW, the sense in which the position count grows (positive
+        here); bit 10 set (1024–2047) is CW (negative).
+
+        raw: Present Speed in [units], 0–2047.
+        """
+        arr, scalar = self._register(raw, "raw", "Present Speed", 2047)
+        magnitude = (arr & _LOAD_MAGNITUDE_MASK) * self.rpm_per_speed_unit * np.pi / 30
+        return _out(np.where(arr & _LOAD_SIGN_BIT, -magnitude, magnitude), scalar)
+
+    def rad_s_to_speed_register(self, speed):
+        """Present Speed in [units] (numpy int64, nearest step) for a speed [rad/s].
+
+        Speeds beyond the register's 1023 units are clipped, as the servo does.
+        """
+        arr, scalar = _finite(speed, "speed")
+        units = np.minimum(
+            np.round(np.abs(arr) * 30 / np.pi / self.rpm_per_speed_unit), 1023
+        )
+        raw = units.astype(np.int64) + np.where((arr < 0) & (units > 0), 1024, 0)
+        return raw.item() if scalar else raw
 
     def load_register_to_fraction(self, raw):
         """Present Load as a signed fraction of stall torque [-], servo sense.
@@ -258,6 +284,7 @@ MX28 = ServoSpec(
     gear_ratio=193.0,  # e-manual: 193:1
     mass_kg=0.072,  # e-manual: 72 g for MX-28T/R (77 g for AT/AR)
     size_m=(0.0356, 0.0506, 0.0355),  # e-manual: 35.6 × 50.6 × 35.5 mm
+    rpm_per_speed_unit=0.114,  # e-manual: Present Speed unit 0.114 rpm
 )
 
 AX18A = ServoSpec(
@@ -272,6 +299,7 @@ AX18A = ServoSpec(
     gear_ratio=254.0,  # e-manual: 254:1
     mass_kg=0.0559,  # e-manual: 55.9 g (AX-18F is 54.5 g)
     size_m=(0.032, 0.050, 0.040),  # e-manual: 32 × 50 × 40 mm
+    rpm_per_speed_unit=0.111,  # e-manual: Present Speed unit about 0.111 rpm
 )
 
 SERVOS: dict[str, ServoSpec] = {"MX-28": MX28, "AX-18A": AX18A}
