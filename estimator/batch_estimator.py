@@ -14,6 +14,7 @@ from .exceptions import NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
     calibration_list,
+    friction_segments,
     gls_chi2,
     gls_normal_equations,
     identifiable_mask,
@@ -22,7 +23,6 @@ from .payload_model import (
     point_mass_parameters,
     regression_data,
     segment_means,
-    static_segments,
 )
 from .recording import Recording
 
@@ -156,7 +156,7 @@ class BatchEstimator:
         data = regression_data(self.arm, used)
         # friction holds each static pose at one draw in its band: a bias
         # shared by the pose's samples (generalised least squares over poses)
-        self._labels = static_segments(np.asarray(used.q))
+        self._labels = friction_segments(used)
         friction = np.array([cal.friction for cal in self.calibrations])
         reading_cal = data.calibrated(self.calibrations)
         if self.fit_calibration:

@@ -146,6 +146,33 @@ def static_segments(q: np.ndarray, *keys: np.ndarray) -> np.ndarray:
     return labels
 
 
+#: Base acceleration [m/s²] and angular velocity [rad/s] beyond which the
+#: UAV shakes the arm enough to re-seat its gears at every sample.
+SHAKING = (0.2, 0.05)
+
+
+def friction_segments(recording) -> np.ndarray:
+    """Segments over which a servo's friction stays put (N,) labels.
+
+    The arm holding a pose on a still UAV keeps its friction: one segment
+    per pose (:func:`static_segments`). A shaking UAV re-seats the gears all
+    the time (the dither that lets slow up-and-down motion average friction
+    out): every such sample is a segment of its own.
+    """
+    labels = static_segments(np.asarray(recording.q))
+    if recording.base is None:
+        return labels
+    base = np.asarray(recording.base)
+    shaking = (np.linalg.norm(base[:, 10:13], axis=1) > SHAKING[0]) | (
+        np.linalg.norm(base[:, 4:7], axis=1) > SHAKING[1]
+    )
+    if not shaking.any():
+        return labels
+    out = labels.copy()
+    out[shaking] = labels.max() + 1 + np.arange(int(shaking.sum()))
+    return np.unique(out, return_inverse=True)[1].reshape(-1)
+
+
 def pose_groups(q: np.ndarray) -> np.ndarray:
     """A label per row of q (N, nq) [rad], equal for rows at the same pose."""
     return np.unique(np.round(q / POSE_RESOLUTION), axis=0, return_inverse=True)[
