@@ -144,3 +144,19 @@ def test_save_and_load_round_trip(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(BadShape, match="format"):
         Recording.load(tmp_path / "other.npz")
+
+
+def test_from_raw_speed_gives_velocity_and_acceleration():
+    t, ticks, load = _raw(4)
+    speed = np.array([[0, 0], [10, 1024 + 20], [30, 1024 + 20], [30, 0]])
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load, speed_register=speed)
+    np.testing.assert_allclose(rec.v[:, 0], MX28.speed_register_to_rad_s(speed[:, 0]))
+    np.testing.assert_allclose(rec.v[:, 1], AX18A.speed_register_to_rad_s(speed[:, 1]))
+    # the backward difference of the speed, 0 at the first sample
+    np.testing.assert_allclose(rec.a[1:], np.diff(rec.v, axis=0) / 0.02)
+    np.testing.assert_array_equal(rec.a[0], 0.0)
+    np.testing.assert_array_equal(rec.raw["speed_register"], speed)
+    bad = speed.copy()
+    bad[2, 1] = 4000
+    with pytest.raises(BadSample, match="speed_register"):
+        Recording.from_raw(t, SERVOS, ticks, load=load, speed_register=bad)

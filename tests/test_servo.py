@@ -332,3 +332,18 @@ def test_load_rejects_bad_files(tmp_path):
 def test_load_missing_file(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_calibration(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("servo", [MX28, AX18A])
+def test_present_speed_round_trip_and_sign(servo):
+    unit = servo.rpm_per_speed_unit * np.pi / 30  # [rad/s per unit]
+    assert servo.speed_register_to_rad_s(0) == 0.0
+    assert servo.speed_register_to_rad_s(100) == pytest.approx(100 * unit)
+    # bit 10 is CW: against the growing position count
+    assert servo.speed_register_to_rad_s(1024 + 100) == pytest.approx(-100 * unit)
+    raw = np.arange(2048)
+    back = servo.rad_s_to_speed_register(servo.speed_register_to_rad_s(raw))
+    np.testing.assert_array_equal(back[raw != 1024], raw[raw != 1024])
+    assert servo.rad_s_to_speed_register(1e3) == 1023  # clipped, as the servo does
+    with pytest.raises(ServoRangeError, match="2048"):
+        servo.speed_register_to_rad_s(2048)

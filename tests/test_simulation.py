@@ -73,6 +73,14 @@ def test_quantisation_is_exact(held):
     fraction = np.where(register >= 1024, -(register - 1024), register) / 1024
     np.testing.assert_array_equal(rec.raw["load_fraction"], fraction)
     np.testing.assert_allclose(rec.tau, fraction * [2.5, 1.8], rtol=0, atol=1e-15)
+    speed = rec.raw["speed_register"]
+    for j, servo in enumerate((MX28, AX18A)):
+        np.testing.assert_array_equal(
+            rec.v[:, j], servo.speed_register_to_rad_s(speed[:, j])
+        )
+    # a joint held by friction reads zero speed
+    stuck = rec.truth["stuck"].astype(bool)
+    assert (rec.v[stuck] == 0.0).all()
 
 
 def test_read_rate_and_timeline(held):
