@@ -449,6 +449,18 @@ def test_reset_forgets(arm):
 NOISE = 0.002  # [N·m] white torque noise of the friction tests, well under it
 
 
+def _assert_filter_state(state, st, nq, x, cov, cross, q_ref) -> None:
+    """The step function's state equals the numpy reference filter's."""
+    np.testing.assert_allclose(state[st.pi], x, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        state[st.covariance].reshape(4, 4), cov, rtol=1e-8, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        state[st.cross_covariance].reshape(4, nq), cross, rtol=1e-8, atol=1e-15
+    )
+    np.testing.assert_array_equal(state[st.q_ref], q_ref)
+
+
 def numpy_filter(arm, params, samples, consider=True):
     """The filter's update in numpy, each sample accepted: [(π4, P, C, q_ref)].
 
@@ -561,14 +573,7 @@ def test_consider_update_is_the_schmidt_kalman_filter(arm):
             )
         assert est.update(t[k], q[k], tau[k]).events == ()
         state = est.state
-        np.testing.assert_allclose(state[st.pi], x, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(
-            state[st.covariance].reshape(4, 4), cov, rtol=1e-8, atol=1e-15
-        )
-        np.testing.assert_allclose(
-            state[st.cross_covariance].reshape(4, arm.nq), cross, rtol=1e-8, atol=1e-15
-        )
-        np.testing.assert_array_equal(state[st.q_ref], q_ref)
+        _assert_filter_state(state, st, arm.nq, x, cov, cross, q_ref)
     assert np.abs(reference[4][2]).max() > 1e-4  # the nudge kept C
     np.testing.assert_array_equal(reference[4][3], q[0])
 
@@ -799,14 +804,7 @@ def test_direction_term_in_the_consider_update(arm):
     for k, (x, cov, cross, q_ref) in enumerate(reference):
         assert est.update(t[k], q[k], tau[k]).events == ()
         state = est.state
-        np.testing.assert_allclose(state[st.pi], x, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(
-            state[st.covariance].reshape(4, 4), cov, rtol=1e-8, atol=1e-15
-        )
-        np.testing.assert_allclose(
-            state[st.cross_covariance].reshape(4, arm.nq), cross, rtol=1e-8, atol=1e-15
-        )
-        np.testing.assert_array_equal(state[st.q_ref], q_ref)
+        _assert_filter_state(state, st, arm.nq, x, cov, cross, q_ref)
         np.testing.assert_array_equal(state[st.q_last], q_last[k])
         np.testing.assert_array_equal(state[st.last_motion], d[k])
 
