@@ -16,6 +16,14 @@ import numpy as np
 REST_SPEED = 1e-4
 
 
+def _inverse(mass: np.ndarray) -> np.ndarray:
+    # the paper's arm has two joints: a closed form beats LAPACK's overhead
+    if mass.shape == (2, 2):
+        a, b, c, d = mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1]
+        return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
+    return np.linalg.inv(mass)
+
+
 def friction_step(mass, force, v, dt, coulomb, stiction):
     """One semi-implicit step of ``M v̇ = force + τ_friction``.
 
@@ -31,7 +39,7 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
         (friction torque (nq,) [N·m], velocities after the step (nq,)
         [rad/s], which joints friction holds at rest (nq,) bool).
     """
-    inverse = np.linalg.inv(mass)
+    inverse = _inverse(mass)
     free = v + dt * (inverse @ force)  # velocities with no friction
     moving = np.abs(v) >= REST_SPEED
     friction = np.where(moving, -coulomb * np.sign(v), 0.0)
