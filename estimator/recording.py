@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from dynamics import BaseMotion
-from dynamics.exceptions import DynamicsError
 from dynamics.servo import ServoSpec
 
 from .exceptions import BadSample, BadShape
+from .servo_readings import decode_readings
 
 #: How far a joint must move from where its last motion was seen to count as
 #: a new motion [rad]: more than one AX-18A tick (0.005 rad) and four MX-28
@@ -278,51 +278,11 @@ class Recording:
             speeds = np.asarray(speed_register, dtype=float)
             if speeds.shape != (n, len(servos)):
                 raise BadShape("speed_register", speeds.shape, f"({n}, {len(servos)})")
-        speed = np.zeros((n, len(servos)))
-        q = np.full((n, len(servos)), np.nan)
-        tau = np.full((n, len(servos)), np.nan)
-        fraction = np.full((n, len(servos)), np.nan)
-        dropped = []
-        for k in range(n):
-            for j, servo in enumerate(servos):
-                try:
-                    q[k, j] = servo.ticks_to_rad(ticks[k, j])
-                except DynamicsError as exc:
-                    dropped.append((k, f"position_ticks[{j}]", str(exc)))
-                    continue
-                try:
-                    if load is not None:
-                        fraction[k, j] = servo.ros_load_to_fraction(loads[k, j])
-                    else:
-                        fraction[k, j] = servo.load_register_to_fraction(loads[k, j])
-                    tau[k, j] = servo.fraction_to_torque(fraction[k, j], volts[k])
-                except DynamicsError as exc:
-                    dropped.append((k, f"{field_name}[{j}]", str(exc)))
-                    continue
-                if speeds is not None:
-                    try:
-                        speed[k, j] = servo.speed_register_to_rad_s(speeds[k, j])
-                    except DynamicsError as exc:
-                        dropped.append((k, f"speed_register[{j}]", str(exc)))
-        if not np.isfinite(t).all():
-            k = int(np.flatnonzero(~np.isfinite(t))[0])
-            dropped.append((k, "t", "NaN or inf"))
-        if dropped and on_bad == "raise":
-            k, name, reason = dropped[0]
-            raise BadSample(k, name, None, reason)
-        keep = np.ones(n, dtype=bool)
-        for k, _, _ in dropped:
-            keep[k] = False
-        # time must increase over the kept samples: drop what goes backwards
-        last = -np.inf
-        for k in np.flatnonzero(keep):
-            if t[k] <= last:
-                if on_bad == "raise":
-                    raise BadSample(k, "t", t[k], f"not after the previous {last!r} s")
-                keep[k] = False
-                dropped.append((int(k), "t", f"not after the previous {last!r} s"))
-            else:
-                last = t[k]
+        decoded = decode_readings(
+            t, servos, ticks, loads, field_name, volts, speeds, on_bad
+        )
+        keep, fraction, dropped = decoded.keep, decoded.fraction, decoded.dropped
+        q, tau, speed = decoded.q, decoded.tau, decoded.speed
         limit = 1023 / 1024
         raw = {
             "position_ticks": ticks[keep],
