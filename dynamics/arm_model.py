@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from .base_motion import GRAVITY, BaseMotion
-from .exceptions import URDFError
+from .exceptions import InvalidInput, URDFError
 from .payload import Payload, RigidInertia
 from .resources import urdf_path
 from .urdf_chain import ArmChain, load_chain
@@ -44,9 +44,13 @@ class ArmModel:
         chain: What was read from the URDF.
         mount_inertia: Mass properties of everything rigidly attached to the
             mount (in the mount frame): the UAV body if the URDF has one.
+        armature: Reflected rotor inertia per joint [kg·m²] (URDF has no
+            tag for it): a servo's motor spins gear-ratio times faster than
+            its joint, so its rotor adds ``N² J_rotor`` to the joint's
+            inertia, and ``armature · a`` to the torque the servo applies.
     """
 
-    def __init__(self, chain: ArmChain) -> None:
+    def __init__(self, chain: ArmChain, armature=None) -> None:
         self.chain = chain
         try:
             model = pin.buildModelFromXML(chain.urdf_xml, pin.JointModelFreeFlyer())
@@ -58,6 +62,13 @@ class ArmModel:
             raise URDFError(chain.source, "Pinocchio's joints differ from the chain's")
         if tuple(model.names[2:]) != chain.joint_names:
             raise URDFError(chain.source, f"joint order {list(model.names[2:])}")
+        n_joints = len(chain.joint_names)
+        rotor = np.zeros(n_joints) if armature is None else armature
+        rotor = as_vector("armature", rotor, n_joints)
+        if (rotor < 0).any():
+            raise InvalidInput("armature", armature, "must be ≥ 0 [kg·m²]")
+        model.armature[6:] = rotor
+        self.armature = frozen(rotor.copy())
         self.mount_inertia = _rigid_inertia(model.inertias[1])
         model.inertias[1] = pin.Inertia.Zero()
         model.gravity = pin.Motion(np.array([0.0, 0.0, -GRAVITY, 0.0, 0.0, 0.0]))
@@ -81,6 +92,7 @@ class ArmModel:
         path: str | Path | None = None,
         mount_frame: str = "mount",
         tool_frame: str = "gripper",
+        armature=None,
     ) -> ArmModel:
         """Load an arm from a URDF file.
 
@@ -88,13 +100,15 @@ class ArmModel:
             path: The URDF; ``None`` for the paper's arm (``urdf/paper_arm.urdf``).
             mount_frame: Link rigidly attached to the UAV where the arm hangs.
             tool_frame: Link where the gripper holds the payload.
+            armature: Reflected rotor inertia per joint [kg·m²]; default 0.
 
         Raises:
             URDFError, FrameNotFound, NotSerialChain: see
                 :func:`dynamics.urdf_chain.load_chain`.
         """
         path = urdf_path() if path is None else path
-        return cls(load_chain(path, mount_frame=mount_frame, tool_frame=tool_frame))
+        chain = load_chain(path, mount_frame=mount_frame, tool_frame=tool_frame)
+        return cls(chain, armature)
 
     @classmethod
     def from_urdf_string(

@@ -155,7 +155,11 @@ class CasadiTwin:
         tau = [None] * n
         for i in range(model.njoints - 1, 1, -1):
             f_i, n_i = force[i]
-            tau[i - 2] = ca.dot(subspace[i].lin, f_i) + ca.dot(subspace[i].ang, n_i)
+            tau[i - 2] = (
+                ca.dot(subspace[i].lin, f_i)
+                + ca.dot(subspace[i].ang, n_i)
+                + float(model.armature[model.joints[i].idx_v]) * a[i - 2]
+            )
             rot, pos = frames[i]
             f_p, n_p = force[model.parents[i]]
             force[model.parents[i]] = (

@@ -162,3 +162,24 @@ def test_twin_normalises_its_quaternion():
     np.testing.assert_allclose(
         np.asarray(tau).ravel(), arm.joint_torques(q, base=base), atol=TOL
     )
+
+
+def test_armature_adds_rotor_torque_and_the_twin_follows():
+    from dynamics import ArmModel
+
+    rotor = np.array([0.0037, 0.0032])  # [kg·m²], N² J of the paper's servos
+    plain, geared = ArmModel.from_urdf(), ArmModel.from_urdf(armature=rotor)
+    rng = np.random.default_rng(14)
+    q, v, a, base = _state(rng, plain)
+    np.testing.assert_allclose(
+        geared.joint_torques(q, v, a, base) - plain.joint_torques(q, v, a, base),
+        rotor * a,
+        rtol=0,
+        atol=TOL,
+    )
+    twin = geared.casadi_twin()
+    np.testing.assert_allclose(
+        twin.joint_torques(q, v, a, base), geared.joint_torques(q, v, a, base), atol=TOL
+    )
+    with pytest.raises(ValueError, match="armature"):
+        ArmModel.from_urdf(armature=[-1.0, 0.0])
