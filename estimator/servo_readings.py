@@ -1,8 +1,9 @@
 """Raw Dynamixel readings to SI, sample by sample: :func:`decode_readings`.
 
-Each register value goes through :mod:`dynamics.servo`; a value the register
-cannot hold, a NaN, or a time that does not move forward makes its sample
-bad, either raised (naming the sample and the field) or dropped and listed.
+Each register column goes through :mod:`dynamics.servo` at once (sample by
+sample only when it holds a bad value); a value the register cannot hold, a
+NaN, or a time that does not move forward makes its sample bad, either raised
+(naming the first such sample and its field) or dropped and listed.
 """
 
 from __future__ import annotations
@@ -57,42 +58,47 @@ def decode_readings(
             ``"load_register"``). volts: Supply (N,) [V]. speeds: Present
             Speed registers (N, nq) or None. on_bad: ``"raise"`` or ``"drop"``.
     """
-    n = len(t)
-    speed = np.zeros((n, len(servos)))
-    q = np.full((n, len(servos)), np.nan)
-    tau = np.full((n, len(servos)), np.nan)
-    fraction = np.full((n, len(servos)), np.nan)
+    n, nq = ticks.shape
+    q, tau, fraction = (np.full((n, nq), np.nan) for _ in range(3))
+    speed = np.zeros((n, nq))
+    bad = np.zeros(n, dtype=bool)
     dropped = []
-    for k in range(n):
-        for j, servo in enumerate(servos):
-            try:
-                q[k, j] = servo.ticks_to_rad(ticks[k, j])
-            except DynamicsError as exc:
-                dropped.append((k, f"position_ticks[{j}]", str(exc)))
-                continue
-            try:
-                if field_name == "load":
-                    fraction[k, j] = servo.ros_load_to_fraction(loads[k, j])
-                else:
-                    fraction[k, j] = servo.load_register_to_fraction(loads[k, j])
-                tau[k, j] = servo.fraction_to_torque(fraction[k, j], volts[k])
-            except DynamicsError as exc:
-                dropped.append((k, f"{field_name}[{j}]", str(exc)))
-                continue
-            if speeds is not None:
+
+    def column(convert, values, name):
+        """Convert a column at once; only if that fails, sample by sample."""
+        try:
+            return convert(values)
+        except DynamicsError:
+            out = np.full(len(values), np.nan)
+            for k in np.flatnonzero(~bad):
                 try:
-                    speed[k, j] = servo.speed_register_to_rad_s(speeds[k, j])
+                    out[k] = convert(values[k])
                 except DynamicsError as exc:
-                    dropped.append((k, f"speed_register[{j}]", str(exc)))
-    if not np.isfinite(t).all():
-        k = int(np.flatnonzero(~np.isfinite(t))[0])
-        dropped.append((k, "t", "NaN or inf"))
+                    dropped.append((int(k), name, str(exc)))
+                    bad[k] = True
+            return out
+
+    for j, servo in enumerate(servos):
+        q[:, j] = column(servo.ticks_to_rad, ticks[:, j], f"position_ticks[{j}]")
+        to_fraction = (
+            servo.ros_load_to_fraction
+            if field_name == "load"
+            else servo.load_register_to_fraction
+        )
+        fraction[:, j] = column(to_fraction, loads[:, j], f"{field_name}[{j}]")
+        if speeds is not None:
+            speed[:, j] = column(
+                servo.speed_register_to_rad_s, speeds[:, j], f"speed_register[{j}]"
+            )
+        ok = ~bad
+        tau[ok, j] = servo.fraction_to_torque(fraction[ok, j], volts[ok])
+    for k in np.flatnonzero(~np.isfinite(t)):
+        dropped.append((int(k), "t", "NaN or inf"))
+        bad[k] = True
     if dropped and on_bad == "raise":
-        k, name, reason = dropped[0]
+        k, name, reason = min(dropped)
         raise BadSample(k, name, None, reason)
-    keep = np.ones(n, dtype=bool)
-    for k, _, _ in dropped:
-        keep[k] = False
+    keep = ~bad
     # time must increase over the kept samples: drop what goes backwards
     last = -np.inf
     for k in np.flatnonzero(keep):

@@ -160,3 +160,30 @@ def test_from_raw_speed_gives_velocity_and_acceleration():
     bad[2, 1] = 4000
     with pytest.raises(BadSample, match="speed_register"):
         Recording.from_raw(t, SERVOS, ticks, load=load, speed_register=bad)
+
+
+def test_several_bad_times_are_all_dropped_and_named_by_their_index():
+    t, ticks, load = _raw(12)
+    t = t.copy()
+    t[[5, 9]] = np.nan
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load, on_bad="drop")
+    assert len(rec) == 10
+    assert [(i, field) for i, field, _ in rec.raw["dropped"]] == [(5, "t"), (9, "t")]
+    with pytest.raises(BadSample) as err:
+        Recording.from_raw(t, SERVOS, ticks, load=load)
+    assert (err.value.index, err.value.field) == (5, "t")
+
+
+def test_decoding_is_the_servo_conversion_column_by_column():
+    rng = np.random.default_rng(2)
+    n = 200
+    t = np.arange(n) * 0.02
+    ticks = np.column_stack([rng.integers(0, 4096, n), rng.integers(0, 1024, n)])
+    register = rng.integers(0, 2048, (n, 2))
+    rec = Recording.from_raw(t, SERVOS, ticks, load_register=register, voltage=11.1)
+    for j, servo in enumerate(SERVOS):
+        np.testing.assert_array_equal(rec.q[:, j], servo.ticks_to_rad(ticks[:, j]))
+        fraction = servo.load_register_to_fraction(register[:, j])
+        np.testing.assert_array_equal(
+            rec.tau[:, j], servo.fraction_to_torque(fraction, 11.1)
+        )
