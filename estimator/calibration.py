@@ -16,6 +16,7 @@ from .payload_model import (
     point_mass_parameters,
     pose_groups,
     regression_data,
+    segment_rows,
     static_segments,
 )
 from .recording import Recording
@@ -46,8 +47,8 @@ class CalibrationResult:
     cv_rms: np.ndarray
     n_poses: int
     n_samples: int
-    noise_std: np.ndarray = None  # type: ignore[assignment]
-    n_segments: int = 0
+    noise_std: np.ndarray
+    n_segments: int
 
     def save(self, path: str | Path) -> None:
         """Write the calibrations to a JSON file (see ``save_calibration``)."""
@@ -114,16 +115,6 @@ def _fit_joint(reading: np.ndarray, model: np.ndarray, motion=None) -> ServoCali
     )
 
 
-def _means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    counts = np.bincount(labels)
-    return np.column_stack(
-        [
-            np.bincount(labels, weights=values[:, j]) / counts
-            for j in range(values.shape[1])
-        ]
-    )
-
-
 def calibrate(
     arm: ArmModel,
     recordings: Sequence[Recording],
@@ -166,9 +157,7 @@ def calibrate(
         usable = recording.select(~recording.saturated.any(axis=1))
         mass, com = _payload_series(usable, payload)
         data = regression_data(arm, usable)
-        pis = np.array(
-            [point_mass_parameters([m, *c]) for m, c in zip(mass, com, strict=True)]
-        )
+        pis = point_mass_parameters(np.column_stack([mass, com]).T).T  # (N, 10)
         models.append(data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis))
         readings.append(data.reading)
         motions.append(data.last_motion)
@@ -183,15 +172,16 @@ def calibrate(
         raise NotEnoughData(
             2, labels.max(initial=-1) + 1, "static segments (pose, load)"
         )
-    seg_reading, seg_model = _means(reading, labels), _means(model, labels)
-    seg_motion = _means(motion, labels)
+    seg_reading, seg_model = segment_rows(reading, labels), segment_rows(model, labels)
+    seg_motion = segment_rows(motion, labels)
     fitted = [
         _fit_joint(seg_reading[:, j], seg_model[:, j], seg_motion[:, j])
         for j in range(arm.nq)
     ]
     jitter = reading - seg_reading[labels]
     gains = np.array([cal.gain for cal in fitted])
-    noise_std = gains * np.sqrt(np.mean(jitter**2, axis=0))  # [N·m], joint torque
+    dof = max(len(reading) - len(seg_reading), 1)  # one mean per segment spent
+    noise_std = gains * np.sqrt(np.sum(jitter**2, axis=0) / dof)  # [N·m], joint
     predicted = np.column_stack(
         [
             cal.load_torque(seg_reading[:, j], seg_motion[:, j])
@@ -200,7 +190,7 @@ def calibrate(
     )
     residual_rms = np.sqrt(np.mean((seg_model - predicted) ** 2, axis=0))
 
-    seg_pose = pose_groups(_means(pose, labels))
+    seg_pose = pose_groups(segment_rows(pose, labels))
     groups = np.unique(seg_pose)
     cv_rms = np.full(arm.nq, np.nan)
     if groups.size >= 2:

@@ -88,6 +88,8 @@ import math
 
 import casadi as ca
 
+from dynamics.base_motion import QUATERNION_NORM_TOLERANCE
+
 from .online_layout import (
     EVENT_CHANGE,
     EVENT_GATED,
@@ -104,9 +106,6 @@ from .online_layout import (
 )
 
 STEP_NAME = "skyscale_online_step"
-
-#: As :class:`dynamics.BaseMotion`: a quaternion further from unit norm is a bug.
-QUATERNION_TOLERANCE = 1e-3
 
 
 def _kalman(cov, cross, h, noise, nu):
@@ -155,7 +154,7 @@ def build_step_function(arm) -> ca.Function:
     # harmless stand-in so that no NaN can reach even an unselected branch
     finite = ca.mmin(ca.fabs(inp) < 1e300)
     quat_norm = ca.norm_2(inp[lay_in.base][:4])
-    bad_quat = finite * (ca.fabs(quat_norm - 1.0) > QUATERNION_TOLERANCE)
+    bad_quat = finite * (ca.fabs(quat_norm - 1.0) > QUATERNION_NORM_TOLERANCE)
     bad_time = (ca.fabs(t) < 1e300) * started * (1 - (t > t_last))
     saturated = finite * ca.mmax(ca.fabs(reading) >= par[lay_p.saturation])
     flagged = ca.fmax(ca.fmax(1 - finite, bad_time), ca.fmax(bad_quat, saturated))

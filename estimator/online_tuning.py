@@ -10,15 +10,15 @@ of the step function takes.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from dynamics.exceptions import InvalidInput
-from dynamics.servo import ServoCalibration
 
 from .online_layout import param_layout
+from .payload_model import POSE_RESOLUTION, calibration_list
+from .recording import MOTION_THRESHOLD
 
 
 @dataclass(frozen=True)
@@ -86,8 +86,8 @@ class OnlineTuning:
     invalid_count: int = 3
     identifiable_ratio: float = 0.01
     com_min_mass: float = 0.02
-    friction_decorrelation: float = 0.02
-    motion_threshold: float = 0.006
+    friction_decorrelation: float = POSE_RESOLUTION  # as the batch fit's poses
+    motion_threshold: float = MOTION_THRESHOLD  # as Recording.last_motion
     prior: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     prior_std: tuple[float, float, float, float] = (0.5, 0.05, 0.05, 0.05)
 
@@ -126,23 +126,10 @@ def step_parameters(
     """
     nq, lay = arm.nq, param_layout(arm.nq)
     tuning = OnlineTuning() if tuning is None else tuning
-    # a CalibrationResult carries its mapping as .calibrations
-    calibration = getattr(calibration, "calibrations", calibration)
-    calibration = {} if calibration is None else calibration
-    if not isinstance(calibration, Mapping):
-        raise InvalidInput("calibration", calibration, "must map joint names")
-    for name, value in calibration.items():
-        if name not in arm.joint_names or not isinstance(value, ServoCalibration):
-            reason = f"needs joints of {list(arm.joint_names)} → ServoCalibration"
-            raise InvalidInput("calibration", name, reason)
-    cal = [calibration.get(name, ServoCalibration()) for name in arm.joint_names]
+    cal = calibration_list(arm, calibration)
     params = np.zeros(lay.size)
-    for key in ("gain", "offset", "friction", "direction"):
+    for key in ("gain", "offset", "friction", "direction", "coulomb"):
         params[getattr(lay, key)] = [getattr(c, key) for c in cal]
-    coulomb = np.array([getattr(c, "coulomb", 0.0) for c in cal], dtype=float)
-    if not (np.isfinite(coulomb) & (coulomb >= 0)).all():
-        raise InvalidInput("calibration", coulomb.tolist(), "needs coulomb ≥ 0 [N·m]")
-    params[lay.coulomb] = coulomb
     sigma = np.broadcast_to(np.asarray(noise_std, dtype=float), (nq,))
     if not (np.isfinite(sigma) & (sigma > 0)).all():
         raise InvalidInput("noise_std", noise_std, f"needs {nq} values > 0 [N·m]")

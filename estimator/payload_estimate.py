@@ -32,16 +32,20 @@ class PayloadEstimate:
         covariance: 4×4 covariance of (m [kg], cx, cy, cz [m]); rows and
             columns of non-identifiable components are NaN.
         identifiable: 4 booleans, order (m, cx, cy, cz).
-        valid: The estimate may be used (identifiable mass, converged, and,
-            online, a low variance and a passing test ratio).
-        settled: The estimate has stopped moving (online: after a change,
-            the uncertainty has fallen back below its threshold).
+        valid: The mass may be used. Batch: identifiable, solver converged,
+            std ≤ ``valid_mass_std``, nothing pinned at its box. Online:
+            ``valid_count`` accepted samples in a row with mass std below
+            ``valid_std``, lost after ``invalid_count`` bad ones.
+        settled: Batch: the solver converged. Online: the mass std has
+            fallen below ``settled_std`` since the last change (it then
+            stays set until the next change).
         residual_rms: RMS of the torque residuals [N·m].
         condition_number: Condition number of the (scaled) information
             matrix of the identifiable part.
         n_samples: Samples used.
         n_rejected: Samples rejected (gated, flagged or dropped).
-        events: Event flags (e.g. ``"grasp"``, ``"release"``, ``"rejected"``).
+        events: Event names of the sample (online: ``"grasp"``, ``"release"``,
+            ``"gated"``, ``"nonfinite"``, …; see :mod:`estimator.online_layout`).
         t: Time of the estimate [s] (online), NaN for a batch fit.
     """
 
@@ -72,23 +76,6 @@ class PayloadEstimate:
         mask.flags.writeable = False
         set_(self, "identifiable", mask)
         set_(self, "events", tuple(self.events))
-
-    @classmethod
-    def unknown(cls, **kwargs) -> PayloadEstimate:
-        """An estimate that knows nothing: every component NaN, nothing identifiable."""
-        nan3 = np.full(3, np.nan)
-        base = dict(
-            mass=np.nan,
-            com=nan3,
-            mass_std=np.nan,
-            com_std=nan3,
-            covariance=np.full((4, 4), np.nan),
-            identifiable=np.zeros(4, dtype=bool),
-            valid=False,
-            settled=False,
-        )
-        base.update(kwargs)
-        return cls(**base)
 
     @classmethod
     def from_parameters(

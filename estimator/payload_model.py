@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from dynamics import ArmModel
+from dynamics.exceptions import InvalidInput
 from dynamics.servo import ServoCalibration
 
 from .exceptions import BadShape
@@ -54,11 +55,18 @@ def calibration_list(
 
     ``calibration`` may be a mapping joint → ServoCalibration or anything with
     such a mapping as ``.calibrations`` (a :class:`CalibrationResult`).
+
+    Raises:
+        InvalidInput: Not a mapping, an unknown joint, or not a ServoCalibration.
     """
-    mapping = getattr(calibration, "calibrations", calibration) or {}
-    unknown = set(mapping) - set(arm.joint_names)
-    if unknown:
-        raise KeyError(f"calibration for unknown joints {sorted(unknown)}")
+    mapping = getattr(calibration, "calibrations", calibration)
+    mapping = {} if mapping is None else mapping
+    if not isinstance(mapping, Mapping):
+        raise InvalidInput("calibration", calibration, "must map joint names")
+    for name, value in mapping.items():
+        if name not in arm.joint_names or not isinstance(value, ServoCalibration):
+            reason = f"needs joints of {list(arm.joint_names)} → ServoCalibration"
+            raise InvalidInput("calibration", name, reason)
     return [mapping.get(name, ServoCalibration()) for name in arm.joint_names]
 
 
@@ -174,10 +182,23 @@ def friction_segments(recording) -> np.ndarray:
 
 
 def pose_groups(q: np.ndarray) -> np.ndarray:
-    """A label per row of q (N, nq) [rad], equal for rows at the same pose."""
-    return np.unique(np.round(q / POSE_RESOLUTION), axis=0, return_inverse=True)[
-        1
-    ].reshape(-1)
+    """A label per row of q (N, nq) [rad], equal for rows at the same pose.
+
+    A row joins the first group whose first row is within
+    :data:`POSE_RESOLUTION` on every joint (no grid: two rows a hair apart
+    never fall either side of a rounding boundary).
+    """
+    anchors: list[np.ndarray] = []
+    labels = np.empty(len(q), dtype=int)
+    for k, row in enumerate(np.asarray(q, dtype=float)):
+        for g, anchor in enumerate(anchors):
+            if np.abs(row - anchor).max() <= POSE_RESOLUTION:
+                labels[k] = g
+                break
+        else:
+            labels[k] = len(anchors)
+            anchors.append(row)
+    return labels
 
 
 def identifiable_mask(
@@ -214,7 +235,8 @@ def marginal_covariance(
 
     Columns are scaled to unit diagonal first (the parameters have different
     units); directions with eigenvalues below ``rtol²`` × the largest (the
-    null space :func:`identifiable_mask` uses) are left out. The entries of
+    same ``rtol`` as :func:`identifiable_mask`'s singular values) are left
+    out. The entries of
     identifiable components are then their *marginal* covariance: the null
     directions are orthogonal to them.
     """
@@ -232,24 +254,27 @@ def marginal_covariance(
     return cov, float(kept[-1] / kept[0])
 
 
-def segment_means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """Each row replaced by the mean of its segment's rows (same shape)."""
+def segment_rows(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The mean row of each segment, (G, ...), labels 0 … G−1."""
     counts = np.bincount(labels)
     flat = values.reshape(len(values), -1)
     sums = np.zeros((len(counts), flat.shape[1]))
     np.add.at(sums, labels, flat)
-    return (sums / counts[:, None])[labels].reshape(values.shape)
+    return (sums / counts[:, None]).reshape((len(counts), *values.shape[1:]))
+
+
+def segment_means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Each row replaced by the mean of its segment's rows (same shape)."""
+    return segment_rows(values, labels)[labels]
 
 
 def gls_chi2(residual, weights, white, held, labels) -> float:
     """``rᵀ Σ⁻¹ r`` under the model of :func:`gls_normal_equations`."""
     r = residual * np.sqrt(weights)
-    counts = np.bincount(labels).astype(float)
-    mean = segment_means(r, labels)
-    within = np.sum((r - mean) ** 2 / white[None, :])
-    first = np.unique(labels, return_index=True)[1]
-    n = counts[:, None]
-    between = np.sum(n * mean[first] ** 2 / (white[None, :] + n * held[None, :]))
+    n = np.bincount(labels).astype(float)[:, None]
+    mean = segment_rows(r, labels)
+    within = np.sum((r - mean[labels]) ** 2 / white[None, :])
+    between = np.sum(n * mean**2 / (white[None, :] + n * held[None, :]))
     return float(within + between)
 
 
@@ -274,15 +299,11 @@ def gls_normal_equations(design, target, weights, white, held, labels):
     root = np.sqrt(weights)
     rows = design * root[:, :, None]
     values = target * root
-    counts = np.bincount(labels).astype(float)
-    mean_rows = segment_means(rows, labels)
-    mean_values = segment_means(values, labels)
-    d_rows, d_values = rows - mean_rows, values - mean_values
+    seg_rows, seg_values = segment_rows(rows, labels), segment_rows(values, labels)
+    d_rows, d_values = rows - seg_rows[labels], values - seg_values[labels]
     hess = np.einsum("kjp,j,kjl->pl", d_rows, 1.0 / white, d_rows)
     grad = np.einsum("kjp,j,kj->p", d_rows, 1.0 / white, d_values)
-    first = np.unique(labels, return_index=True)[1]  # one row per segment
-    seg_rows, seg_values = mean_rows[first], mean_values[first]
-    n = counts[:, None]
+    n = np.bincount(labels).astype(float)[:, None]
     seg_weight = n / (white[None, :] + n * held[None, :])  # (G, nq)
     hess += np.einsum("gjp,gj,gjl->pl", seg_rows, seg_weight, seg_rows)
     grad += np.einsum("gjp,gj,gj->p", seg_rows, seg_weight, seg_values)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from dynamics import BaseMotion
+from dynamics.base_motion import QUATERNION_NORM_TOLERANCE
 from dynamics.servo import ServoSpec
 
 from .exceptions import BadSample, BadShape
@@ -159,7 +160,7 @@ class Recording:
             return np.tile(base.as_vector(), (n, 1))
         arr = _matrix("base", base, n, BASE_COLUMNS).copy()
         norms = np.linalg.norm(arr[:, :4], axis=1)
-        bad = np.abs(norms - 1.0) > 1e-3
+        bad = np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
             raise BadSample(k, "base", arr[k, :4], "quaternion (x, y, z, w) not unit")

@@ -50,17 +50,18 @@ def result(arm) -> CalibrationResult:
 
 
 def test_gain_offset_direction_and_friction_are_recovered(arm, result):
-    # 20 segments (5 poses × 4 loads), each held at a uniform draw in ±F:
-    # over 30 seeds the gain's spread is ≈ 1 %, the offset's ≈ 5 mN·m
-    # (joint 1); the tolerances are about 3 of those
-    for name, true in zip(arm.joint_names, TRUE, strict=True):
+    # 20 segments (5 poses × 4 loads), each held at a uniform draw in ±F.
+    # Over 40 seeds of this fixture the fit's spread (sd) per joint is: gain
+    # 1.1 % / 0.94 %, offset 4.9 / 2.9 mN·m, friction band 0.09 F / 0.11 F
+    # (the 99th percentile of 20 residuals ≈ their maximum, |U| plus the
+    # gain's and offset's own error); the tolerances are 4 sd
+    gain_rel, offset_abs, band_sd = (0.045, 0.038), (0.020, 0.012), (0.09, 0.11)
+    for j, (name, true) in enumerate(zip(arm.joint_names, TRUE, strict=True)):
         fit = result.calibrations[name]
         assert fit.direction == true.direction
-        assert fit.gain == pytest.approx(true.gain, rel=0.035)
-        assert fit.offset == pytest.approx(true.offset, abs=0.015)
-        # the 99th percentile of 20 draws of |U(−F, F)| is ≈ their maximum,
-        # 20/21 F on average, rarely below 0.8 F
-        assert 0.8 * true.friction < fit.friction <= 1.05 * true.friction
+        assert fit.gain == pytest.approx(true.gain, rel=gain_rel[j])
+        assert fit.offset == pytest.approx(true.offset, abs=offset_abs[j])
+        assert fit.friction == pytest.approx(true.friction, rel=4 * band_sd[j])
     # the jitter within a segment is the sample noise, in joint torque
     np.testing.assert_allclose(result.noise_std, 1e-4 * np.array([2.4, 1.65]), rtol=0.1)
 
@@ -68,12 +69,13 @@ def test_gain_offset_direction_and_friction_are_recovered(arm, result):
 def test_cross_validation_error_is_about_the_friction_spread(result):
     assert result.n_poses == len(POSES)
     # what is left at an unseen pose is the stuck friction, uniform in ±F:
-    # its RMS is F/√3, from 20 draws (± 20 %); a refit of up to 3 parameters
-    # (gain, offset, a Coulomb term) on the other 16 segments adds its own
-    # error to the held-out ones, so the ratio may go well above 1
+    # its RMS is F/√3; a refit of up to 3 parameters (gain, offset, a Coulomb
+    # term) on the other 16 segments adds its own error to the held-out ones.
+    # Over 40 seeds the ratio is 1.09 ± 0.16 / 1.11 ± 0.14 (mean ± sd, per
+    # joint): the bounds are 4 sd about 1.1
     spread = np.array([cal.friction for cal in TRUE]) / np.sqrt(3)
     ratio = result.cv_rms / spread
-    assert (ratio > 0.65).all() and (ratio < 1.6).all()
+    assert (ratio > 1.1 - 4 * 0.16).all() and (ratio < 1.1 + 4 * 0.16).all()
     assert (result.cv_rms >= result.residual_rms * 0.99).all()
 
 
@@ -86,13 +88,16 @@ def test_estimators_accept_the_result_and_its_file(arm, result, tmp_path):
         run
     )
     assert direct.mass == pytest.approx(from_file.mass, rel=1e-12)
-    # friction is a bias up to ±F: the estimate is good to a few per cent
-    assert direct.mass == pytest.approx(0.2, rel=0.05)
+    # friction is a bias up to ±F held per pose: the std says how far off
+    # (over 40 seeds at most 2.85 of its std; 4 allows for a rare draw)
+    assert abs(direct.mass - 0.2) < 4 * direct.mass_std
     # without calibration (the paper's problem) the readings are 2.4× and
-    # 1.65× too small and read backwards: the fit is off, and its χ² says so
+    # 1.65× too small and read backwards: the model does not fit (χ²/dof is
+    # 3–4 × 10⁶ over 15 seeds), and the std widens with it, to 2.2–7.6 × the
+    # calibrated one over those seeds
     uncalibrated = BatchEstimator(arm).fit(run)
-    assert uncalibrated.extras["chi2_per_dof"] > 100
-    assert abs(uncalibrated.mass - 0.2) < 3 * uncalibrated.mass_std
+    assert uncalibrated.extras["chi2_per_dof"] > 1e5
+    assert uncalibrated.mass_std > 1.5 * direct.mass_std
 
 
 def test_per_sample_masses_and_payload_objects(arm):
@@ -142,7 +147,9 @@ def test_coulomb_term_is_found_when_segments_are_reached_both_ways(arm):
     result = calibrate(arm, runs)
     for name in arm.joint_names:
         fit = result.calibrations[name]
-        assert fit.coulomb == pytest.approx(0.025, rel=0.05)
-        assert fit.gain == pytest.approx(2.0, rel=0.01)
-        # with the direction known, nothing but the noise is left
-        assert fit.friction < 0.002
+        # only the 0.1 mN·m reading noise (× gain 2) is left to err by: over
+        # 20 seeds the Coulomb term is within 0.09 %, the gain 1e-4, the
+        # band 0.1 mN·m; the tolerances are about 5 × those
+        assert fit.coulomb == pytest.approx(0.025, rel=5e-3)
+        assert fit.gain == pytest.approx(2.0, rel=5e-4)
+        assert fit.friction < 5e-4
