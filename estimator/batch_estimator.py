@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -37,21 +38,29 @@ _IPOPT = {
 
 
 class BatchEstimator:
-    """Least-squares (or Huber) fit of θ = (m, c) with CasADi and IPOPT.
+    """Generalised least-squares (or Huber) fit of θ = (m, c) with CasADi and IPOPT.
 
-    Minimises Σ_k ρ(r_k) with r_k = W^½ (cal(τ_reading,k) − τ_arm,k − Y_k π(θ)),
-    m ≥ 0 and c inside a box. Because the residual is linear in π, the sum
-    of squares is aggregated into a 10×10 quadratic form first: the NLP has 4
-    variables (plus 2 per joint with ``fit_calibration``) whatever the number
-    of samples. The Huber loss is handled by iteratively reweighting it.
+    The residual of sample k, joint j is ``r = cal(τ_reading) − τ_arm − Y π(θ)``
+    (m ≥ 0, c inside a box). Its noise model is white noise plus a friction
+    bias that a servo holds over a whole static pose (``friction²/3``, a
+    uniform bounded bias, shared by the segment's samples, see
+    :func:`~estimator.payload_model.friction_segments`): the fit minimises
+    ``rᵀ Σ⁻¹ r`` for that covariance. Because r is linear in π, this is
+    aggregated into a 10×10 quadratic form first: the NLP has 4 variables
+    (plus 2 per joint with ``fit_calibration``) whatever the number of
+    samples. The Huber loss is handled by iteratively reweighting it.
+
+    ``valid`` needs an identifiable mass with std ≤ ``valid_mass_std``, a
+    converged solver, and no estimated value pinned at its box; ``settled``
+    means the solver converged.
 
     Args:
         arm: The arm model.
         calibration: Joint name → ServoCalibration (or a CalibrationResult);
             missing joints are uncalibrated.
         noise_std: Torque noise per joint [N·m] (scalar or (nq,)); ``None``
-            estimates it from the residuals. A calibration's friction band
-            adds ``friction²/3`` (a uniform bounded bias) to each variance.
+            estimates it from the residuals' scatter within static poses. A
+            calibration's friction band enters as the bias held per pose.
         com_bounds: ((lo, hi) × 3) box for c in the tool frame [m]; the
             default is a 15 cm reach around the grasp point. ``lo == hi``
             fixes that component (known, e.g. an object centred on the grasp
@@ -156,18 +165,13 @@ class BatchEstimator:
         data = regression_data(self.arm, used)
         # friction holds each static pose at one draw in its band: a bias
         # shared by the pose's samples (generalised least squares over poses)
-        self._labels = friction_segments(used)
-        friction = np.array([cal.friction for cal in self.calibrations])
+        labels = friction_segments(used)
+        held = np.array([cal.friction for cal in self.calibrations]) ** 2 / 3
         reading_cal = data.calibrated(self.calibrations)
         if self.fit_calibration:
-            # residual = Y π + g∘(dir·reading) + o − ... : stack z = (π, −g, −o)
-            direction = np.array([cal.direction for cal in self.calibrations])
-            signed = data.reading * direction
-            eye = np.broadcast_to(
-                np.eye(self.arm.nq), (len(signed), self.arm.nq, self.arm.nq)
-            )
+            # residual = g∘(dir·reading) + o − τ_arm − Y π: z = (π, g, o)
             design = np.concatenate(
-                [data.regressor, -signed[:, :, None] * eye, -eye], axis=2
+                [data.regressor, self._calibration_rows(data)], axis=2
             )
             target = -data.arm_torque
         else:
@@ -178,47 +182,66 @@ class BatchEstimator:
         weights = np.ones_like(target)
         starts = self._initial_guesses(data, reading_cal)
         for _ in range(3 if self.noise_std is None else 1):
-            fits = [
-                self._solve(design, target, weights, variance, friction, start)
-                for start in starts
-            ]
-            x, residual, _ = min(fits, key=lambda fit: fit[2])
+            system = self._normal_equations(
+                design, target, weights, variance, held, labels
+            )
+            fits = [self._solve(system, design, target, start) for start in starts]
+            x, residual, _, status = min(fits, key=lambda fit: fit[2])
             starts = [x]
             if self.noise_std is None:
-                variance = self._white_variance(residual, target)
+                variance = self._white_variance(residual, target, labels)
         if self.loss == "huber":
             for _ in range(10):
                 if self.noise_std is None:
                     # the outliers inflate the residuals' RMS: take a robust
                     # scale (the median absolute deviation) instead
-                    within = residual - segment_means(residual, self._labels)
+                    within = residual - segment_means(residual, labels)
                     mad = 1.4826 * np.median(np.abs(within), axis=0)
                     variance = np.maximum(mad**2, self._variance_floor(target))
-                sigma = np.sqrt(variance + friction**2 / 3)
-                scaled = np.abs(residual) / sigma
+                scaled = np.abs(residual) / np.sqrt(variance + held)
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
-                x, residual, _ = self._solve(
-                    design, target, weights, variance, friction, x
+                system = self._normal_equations(
+                    design, target, weights, variance, held, labels
                 )
-        return self._estimate(
-            x, data, design, residual, variance, friction, weights, recording, usable
+                x, residual, _, status = self._solve(system, design, target, x)
+        noise = _Noise(variance, held, weights, labels)
+        return self._estimate(x, status, data, residual, noise, usable)
+
+    def _calibration_rows(self, data) -> np.ndarray:
+        """∂(residual)/∂(gain, offset) per sample: (N, nq, 2 nq)."""
+        nq = self.arm.nq
+        direction = np.array([cal.direction for cal in self.calibrations])
+        eye = np.broadcast_to(np.eye(nq), (len(data.reading), nq, nq))
+        signed = data.reading * direction
+        return np.concatenate([-signed[:, :, None] * eye, -eye], axis=2)
+
+    @staticmethod
+    def _normal_equations(design, target, weights, variance, held, labels):
+        """The GLS quadratic ``½ zᵀHz − gᵀz``, scaled to order one, as (H, g)."""
+        hess, grad = gls_normal_equations(
+            design, target, weights, variance, held, labels
         )
+        # IPOPT's tolerances are absolute: bring the objective to order one.
+        # With this scale it is ½ (RSS − RSS at π = 0) / (RSS at π = 0): from
+        # 0 (explains nothing) down to −½ (explains everything).
+        scale = 1.0 / (np.sum(weights / (variance + held) * target**2) + 1e-300)
+        return hess * scale, grad * scale
 
     @staticmethod
     def _variance_floor(target) -> np.ndarray:
         # noise-free data: keep the weights finite
         return np.full(target.shape[1], 1e-12 * (1.0 + np.mean(target**2)))
 
-    def _white_variance(self, residual, target) -> np.ndarray:
+    def _white_variance(self, residual, target, labels) -> np.ndarray:
         """Per-joint white-noise variance [N²·m²] from residuals within poses.
 
         Friction moves a whole pose's residuals together; what scatters them
         around their pose's mean is the noise. With a single sample per pose
         (a moving arm) there is no "within", and all of it counts as noise.
         """
-        counts = np.bincount(self._labels)
+        counts = np.bincount(labels)
         if counts.max() > 1:
-            within = residual - segment_means(residual, self._labels)
+            within = residual - segment_means(residual, labels)
             dof = max(len(residual) - len(counts), 1)
             variance = np.sum(within**2, axis=0) / dof
         else:
@@ -249,16 +272,9 @@ class BatchEstimator:
             starts = [s + extra for s in starts]
         return [np.array(s) for s in starts]
 
-    def _solve(self, design, target, weights, variance, friction, start):
-        w = weights / (variance + friction**2 / 3)  # (N, nq), for the scale
-        hess, grad = gls_normal_equations(
-            design, target, weights, variance, friction**2 / 3, self._labels
-        )
-        # IPOPT's tolerances are absolute: bring the objective to order one.
-        # With this scale it is ½ (RSS − RSS at π = 0) / (RSS at π = 0): from
-        # 0 (explains nothing) down to −½ (explains everything).
-        scale = 1.0 / (np.sum(w * target**2) + 1e-300)
-        hess, grad = hess * scale, grad * scale
+    def _solve(self, system, design, target, start):
+        """One IPOPT solve from ``start``: (x, residual, cost, solver status)."""
+        hess, grad = system
         # a vanishing pull towards zero makes the directions the data cannot
         # see well-defined without moving the ones it can
         reg = np.full(4, 1e-12 * np.abs(np.diag(hess)).max())
@@ -272,11 +288,11 @@ class BatchEstimator:
             p=np.concatenate([hess.reshape(-1, order="F"), grad, reg]),
         )
         x = np.asarray(sol["x"]).ravel()
-        self._status = self._solver.stats()["return_status"]
+        status = self._solver.stats()["return_status"]
         x = self._polish(x, hess, grad, lo, hi)
         z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
         residual = target - design @ z
-        return x, residual, float(0.5 * z @ hess @ z - grad @ z)
+        return x, residual, float(0.5 * z @ hess @ z - grad @ z), status
 
     def _polish(self, x, hess, grad, lo, hi, steps: int = 3):
         """Gauss–Newton steps on the variables off their bounds.
@@ -315,21 +331,16 @@ class BatchEstimator:
                 step = step / 2
         return x
 
-    def _estimate(
-        self, x, data, design, residual, variance, friction, weights, recording, usable
-    ):
+    def _estimate(self, x, status, data, residual, noise, usable) -> PayloadEstimate:
         nq = self.arm.nq
         theta = x[:4]
         sens = data.sensitivity(theta)  # (N, nq, 4)
         if self.fit_calibration:
-            direction = np.array([cal.direction for cal in self.calibrations])
-            eye = np.broadcast_to(np.eye(nq), (len(sens), nq, nq))
-            signed = data.reading * direction
-            sens = np.concatenate([sens, -signed[:, :, None] * eye, -eye], axis=2)
-        sigma = np.sqrt(variance + friction**2 / 3)
+            sens = np.concatenate([sens, self._calibration_rows(data)], axis=2)
         fixed = np.zeros(sens.shape[2], dtype=bool)
         fixed[:4] = self._fixed
         sens[:, :, fixed] = 0.0  # known components carry no uncertainty
+        sigma = np.sqrt(noise.variance + noise.held)
         whitened = (sens / sigma[None, :, None]).reshape(-1, sens.shape[2])
         mask_all, rank = identifiable_mask(whitened)
         if theta[0] <= 0.0:
@@ -339,41 +350,41 @@ class BatchEstimator:
         # pose included; marginal, not conditional: the pseudo-inverse over
         # every column the data touch, read off where they determine a value
         info, _ = gls_normal_equations(
-            sens,
-            np.zeros(sens.shape[:2]),
-            weights,
-            variance,
-            friction**2 / 3,
-            self._labels,
+            sens, np.zeros(sens.shape[:2]), *noise.gls_terms()
         )
         cov, cond = marginal_covariance(info)
         # a fit worse than its noise model says (χ²/dof > 1: a calibration
         # off, a friction band too narrow) widens its covariance accordingly
         dof = max(residual.size - int(mask_all.sum()), 1)
-        chi2 = gls_chi2(residual, weights, variance, friction**2 / 3, self._labels)
+        chi2 = gls_chi2(residual, *noise.gls_terms())
         cov = cov * max(1.0, chi2 / dof)
         cov[~mask_all, :] = np.nan
         cov[:, ~mask_all] = np.nan
         cov[fixed, :] = 0.0
         cov[:, fixed] = 0.0
-        status = getattr(self, "_status", "")
+        # an estimated value pinned at its box is no Gaussian estimate: its
+        # covariance says nothing (m = 0, "no load", is an answer, though)
+        lo, hi = self._bounds()
+        pinned = ((x <= lo + 1e-9) | (x >= hi - 1e-9)) & ~fixed & mask_all
+        pinned[0] &= x[0] > lo[0] + 1e-9
         converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         extras = {
             "solver_status": status,
             "chi2_per_dof": chi2 / dof,
             "rank": rank,
-            "noise_std": np.sqrt(variance),
-            "dropped_saturated": int((~usable).sum()),
+            "noise_std": np.sqrt(noise.variance),
+            "at_bounds": np.flatnonzero(pinned),
         }
         if self.fit_calibration:
             extras["gain"] = x[4 : 4 + nq]
             extras["offset"] = x[4 + nq :]
             extras["calibration_covariance"] = cov[4:, 4:]
+        usable_mass = mask[0] and cov[0, 0] <= self.valid_mass_std**2
         return PayloadEstimate.from_parameters(
             theta,
             cov[:4, :4],
             mask,
-            valid=bool(mask[0] and converged and cov[0, 0] <= self.valid_mass_std**2),
+            valid=bool(converged and usable_mass and not pinned.any()),
             settled=bool(converged),
             residual_rms=float(np.sqrt(np.mean(residual**2))),
             condition_number=cond,
@@ -381,3 +392,16 @@ class BatchEstimator:
             n_rejected=int((~usable).sum()),
             extras=extras,
         )
+
+
+@dataclass(frozen=True)
+class _Noise:
+    """The noise model a fit ended with (see :func:`gls_normal_equations`)."""
+
+    variance: np.ndarray  # white noise per joint [N²·m²]
+    held: np.ndarray  # friction bias held per segment, per joint [N²·m²]
+    weights: np.ndarray  # (N, nq) robust-loss weights
+    labels: np.ndarray  # (N,) friction segments
+
+    def gls_terms(self):
+        return self.weights, self.variance, self.held, self.labels

@@ -234,7 +234,8 @@ def test_known_centre_of_mass_makes_a_single_pose_enough(arm):
 
 def test_ill_conditioned_mass_is_not_valid(arm):
     # joint 1 sagged 0.2° off zero: the mass is formally identifiable from a
-    # 0.26 mm lever, but its std is kilograms — not an estimate to use
+    # 0.26 mm lever: its std is a large fraction of a kilogram (the noise's
+    # 0.6 mN·m on the mean torque difference over g × 0.26 mm) — no estimate
     rec = static_recording(
         arm,
         [(-0.2, 90)],
@@ -244,4 +245,44 @@ def test_ill_conditioned_mass_is_not_valid(arm):
     )
     est = BatchEstimator(arm, noise_std=0.002).fit(rec)
     assert not est.valid
-    assert not est.mass_std < 0.05
+    assert np.isfinite(est.mass_std) and est.mass_std > 0.1
+
+
+def _geared_run(arm, payload, seed):
+    """Readings of servos with gain 2 and offset 0.01 N·m, reading backwards."""
+    from dynamics import ServoCalibration
+
+    true = ServoCalibration(gain=2.0, offset=0.01, direction=-1)
+    poses = [(45, 45), (30, 60), (60, 10), (0, 90), (80, -40), (20, 100)]
+    clean = static_recording(arm, poses, payload, samples_per_pose=30)
+    rng = np.random.default_rng(seed)
+    reading = true.invert(clean.tau) + rng.normal(scale=5e-4, size=clean.tau.shape)
+    return Recording(clean.t, clean.q, reading)
+
+
+def test_fit_calibration_recovers_the_gain_with_a_known_centre_of_mass(arm):
+    from dynamics import ServoCalibration
+
+    start = {name: ServoCalibration(gain=1.8, direction=-1) for name in arm.joint_names}
+    estimator = BatchEstimator(
+        arm, start, fit_calibration=True, com_bounds=((0, 0),) * 3
+    )
+    est = estimator.fit(_geared_run(arm, Payload(0.2), seed=3))
+    assert est.valid
+    gain_std = np.sqrt(np.diag(est.extras["calibration_covariance"])[: arm.nq])
+    # within 4 of the fit's own standard deviations
+    assert (np.abs(est.extras["gain"] - 2.0) < 4 * gain_std).all()
+    assert abs(est.mass - 0.2) < 4 * est.mass_std
+
+
+def test_fit_calibration_with_a_free_centre_of_mass_is_not_trusted(arm):
+    # gain, mass and offset along the link trade off across these poses: the
+    # fit runs into its box, and must not call that an estimate
+    from dynamics import ServoCalibration
+
+    start = {name: ServoCalibration(direction=-1) for name in arm.joint_names}
+    est = BatchEstimator(arm, start, fit_calibration=True).fit(
+        _geared_run(arm, Payload(0.2, (0.01, 0.0, -0.01)), seed=3)
+    )
+    assert len(est.extras["at_bounds"]) > 0
+    assert not est.valid
