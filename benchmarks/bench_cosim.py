@@ -23,7 +23,7 @@ import numpy as np
 from cosim import Scenario, Stage, paper_series, paper_servos, simulate
 from cosim.demo import run_demo
 from cosim.evaluation import measurement_noise
-from dynamics import ArmModel, Payload, ServoCalibration
+from dynamics import ArmModel, Payload
 from estimator import BatchEstimator, cramer_rao_bound
 
 
@@ -50,16 +50,12 @@ def frictionless_efficiency(arm, runs: int) -> tuple[float, float]:
     poses = ((45, 45), (30, 60), (60, 10), (0, 90))
     stages = tuple(Stage(f"{p}", 3.0, p, 0.273) for p in poses)
     scenario = Scenario("frictionless", stages)
-    # the servos' exact calibration, so that what is measured is the estimator:
-    # reading = −(duty + offset)/1024 · stall, joint torque = duty · k
+    # the servos' exact calibration, so that what is measured is the estimator
     cal = {
-        name: ServoCalibration(
-            gain=1024 * s.torque_per_duty / s.stall_torque,
-            offset=-s.load_offset * s.torque_per_duty,
-            direction=-1,
-        )
+        name: s.exact_calibration()
         for name, s in zip(arm.joint_names, servos, strict=True)
     }
+    noise = measurement_noise(servos)
     masses, bounds = [], []
     for seed in range(runs):
         rec = simulate(scenario, arm, servos, seed=seed)
@@ -67,7 +63,6 @@ def frictionless_efficiency(arm, runs: int) -> tuple[float, float]:
         part = rec.select(settled)
         estimate = BatchEstimator(arm, cal).fit(part)
         masses.append(estimate.mass)
-        noise = measurement_noise(servos)
         bounds.append(np.sqrt(cramer_rao_bound(arm, part, noise, Payload(0.273))[0, 0]))
     return float(np.std(masses, ddof=1) / np.median(bounds)), float(np.median(bounds))
 

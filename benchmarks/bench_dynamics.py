@@ -15,11 +15,9 @@ Targets (issue 2, 2-core machine): joint_torques ≤ 10 µs, payload_regressor
 from __future__ import annotations
 
 import numpy as np
-from timing import c_array, c_call_us, median_us, print_table
+from timing import BASE, c_array, c_call_us, median_us, print_table
 
-from dynamics import ArmModel, BaseMotion, Payload
-
-_BASE = BaseMotion((0.05, 0.1, 0.0, 0.99373), (0.1, 0.2, 0.3), (0, 0.1, 0), (0.5, 0, 1))
+from dynamics import ArmModel, Payload
 
 
 def _c_regressor_us(arm: ArmModel, batches: int, calls: int) -> float | None:
@@ -28,7 +26,7 @@ def _c_regressor_us(arm: ArmModel, batches: int, calls: int) -> float | None:
   skyscale_regressor_work(&n_arg, &n_res, &n_iw, &n_w);
   casadi_real q[{arm.nq}] = {{0.7, 0.8}}, v[{arm.nq}] = {{0.1, -0.2}};
   casadi_real a[{arm.nq}] = {{0.3, 0.4}};
-  casadi_real base[13] = {{{c_array(_BASE.as_vector())}}};
+  casadi_real base[13] = {{{c_array(BASE.as_vector())}}};
   casadi_real y[{10 * arm.nq}], y_mount[60];
   const casadi_real* arg[16] = {{q, v, a, base}};
   casadi_real* res[16] = {{y, y_mount}};
@@ -45,9 +43,7 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
     arm = ArmModel.from_urdf()
     twin = arm.casadi_twin()
     q, v, a = np.array([0.7, 0.8]), np.array([0.1, -0.2]), np.array([0.3, 0.4])
-    base = BaseMotion(
-        (0.05, 0.1, 0.0, 0.99373), (0.1, 0.2, 0.3), (0, 0.1, 0), (0.5, 0, 1)
-    )
+    base = BASE
     payload = Payload(0.273, (0.0, 0.0, -0.01))
     base_vec, pi = base.as_vector(), payload.dynamic_parameters()
     return {

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from timing import c_array, c_call_us, median_us, print_table
+from timing import BASE, c_array, c_call_us, median_us, print_table
 
-from dynamics import ArmModel, BaseMotion, Payload
+from dynamics import ArmModel, Payload
 from estimator.online_estimator import OnlineEstimator
 from estimator.online_layout import input_layout
 
@@ -63,9 +63,7 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
     q = np.radians([45.0, 45.0])
     tau = arm.joint_torques(q, payload=Payload(0.273)) + 0.003
     q_list, tau_list = q.tolist(), tau.tolist()
-    base = BaseMotion(
-        (0.05, 0.1, 0.0, 0.99373), (0.1, 0.2, 0.3), (0, 0.1, 0), (0.5, 0, 1)
-    )
+    base = BASE
     v, a = np.array([0.1, -0.2]), np.array([0.3, 0.4])
     est = OnlineEstimator(arm, noise_std=0.005)
     clock = _Clock()

@@ -17,6 +17,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from dynamics import BaseMotion
+
+#: The moving base every benchmark times: tilted, turning, accelerating.
+BASE = BaseMotion((0.05, 0.1, 0.0, 0.99373), (0.1, 0.2, 0.3), (0, 0.1, 0), (0.5, 0, 1))
+
 _DRIVER = r"""
 #include <math.h>
 #include <stdio.h>

@@ -25,16 +25,16 @@ from dynamics import ArmModel
 from .evaluation import StageResult, estimate_runs, evaluate, fit_calibration
 from .figures import plot_run
 from .scenario import Scenario
-from .scenarios import paper_series, series_a, series_b, series_c
+from .scenarios import paper_series
 from .servo_model import paper_servos
-from .simulate import simulate
+from .simulation import simulate
 
 #: Stage length of the quick runs [s]: series A and C, series B.
 QUICK_STAGE = 4.0
 QUICK_STAGE_B = 5.0
 #: The paper's Table I (series A, POS(0, 90)); per object [kg]: running
-#: average of 20 [kg], its relative error [-] (n/a: NaN), std of the direct
-#: mass [kg], std of the running average of 20 [kg].
+#: average of 20 samples [kg], its relative error [-] (n/a: NaN), std of the
+#: direct mass [kg], std of the running average of 20 samples [kg].
 PAPER_TABLE_ONE = (
     (0.0, 0.0059, math.nan, 0.0472, 0.0096),
     (0.138, 0.1308, 0.0528, 0.0019, 0.0006),
@@ -81,15 +81,7 @@ def demo_series(quick: bool = False) -> dict[str, Scenario]:
     """
     if not quick:
         return paper_series()
-    a, b = {"stage_duration": QUICK_STAGE}, {"stage_duration": QUICK_STAGE_B}
-    return {
-        "A0-90": series_a((0, 90), **a),
-        "A45-45": series_a((45, 45), **a),
-        "A90-0": series_a((90, 0), **a),
-        "B-horizontal": series_b("horizontal", **b),
-        "B-vertical": series_b("vertical", **b),
-        "C": series_c(**a),
-    }
+    return paper_series(stage_a=QUICK_STAGE, stage_b=QUICK_STAGE_B, stage_c=QUICK_STAGE)
 
 
 def table_one(results: list[StageResult]) -> list[dict[str, float]]:

@@ -1,9 +1,9 @@
 """Every estimator on the same simulated data: Table I's statistics per stage.
 
-For each stage of a run: the paper's algorithm (its running average of 20),
-skyscale's batch fit and skyscale's online estimator — both with a servo
-calibration fitted on separate runs (other poses, other seeds) — and the
-Cramér–Rao bound of that stage's samples. The statistics are taken over the
+For each stage of a run: the paper's algorithm (its running average of 20
+samples), skyscale's batch fit and skyscale's online estimator — both with a
+servo calibration fitted on separate runs (other poses, other seeds) — and
+the Cramér–Rao bound of that stage's samples. The statistics are taken over the
 settled part of each stage (after ``skip`` seconds), as Table I does.
 """
 
@@ -28,7 +28,7 @@ from estimator import (
 from .scenario import Scenario
 from .scenarios import series_a
 from .servo_model import ServoModel, paper_servos
-from .simulate import simulate
+from .simulation import simulate
 
 #: Poses of the calibration runs [°]: none of the paper's evaluation poses.
 CALIBRATION_POSES = ((30, 60), (60, 30), (20, 100), (70, -20))
@@ -44,14 +44,15 @@ class StageResult:
 
     Attributes:
         run: The run's name. stage: The stage's name.
-        estimator: ``"paper"`` (running average of 20), ``"batch"`` or ``"online"``.
+        estimator: ``"paper"`` (running average of 20 samples), ``"batch"``
+            or ``"online"``.
         truth: The payload in that stage [kg].
         mean: Mean estimate over the settled part [kg].
         error: ``mean − truth`` [kg]. rel_error: ``error / truth`` (NaN at 0).
         std_direct: Std of the per-sample value [kg] (paper: the direct mass;
             online: its estimate; batch: NaN).
         std_settled: Std of the smoothed value after settling [kg] (paper:
-            its running average of 20; online: its estimate; batch: NaN).
+            its running average of 20 samples; online: its estimate; batch: NaN).
         settling_time: From the stage's start until the value stays within
             5 % (at least 5 g) of the truth [s]; NaN if it never does.
         reported_std: The estimator's own std [kg] (NaN for the paper's).
@@ -120,7 +121,8 @@ def _settling_time(t, value, truth, t0, t1) -> float:
 
 
 #: The online filter given the paper's assumption (object at the grasp
-#: point): the first moments m·c start at 0 with a 0.1 g·m std.
+#: point): prior std of the mass 0.5 kg; the first moments m·c start at 0
+#: with a 1e-4 kg·m (0.1 g·m) std.
 CENTRED_TUNING = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
 
 

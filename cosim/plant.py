@@ -8,6 +8,10 @@ gravity terms::
 
     M_aa q̈ = τ + g_a − C_a − M_ab v̇_base
 
+with the arm's armature (the servos' reflected rotor inertia) on the
+diagonal of ``M_aa``. The UAV holds each stage's attitude (:func:`stage_attitude`)
+and may oscillate along a world direction (:func:`base_state`).
+
 A payload body is welded to the tool frame; its mass and centre of mass are
 context parameters, set per stage (grasp, release) without rebuilding.
 """
@@ -15,67 +19,76 @@ context parameters, set per stage (grasp, release) without rebuilding.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.math import RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
 from dynamics import ArmModel, BaseMotion
+from dynamics.validation import frozen
 
 from .scenario import BaseOscillation, BaseTilt, Stage
 
+_ZERO = frozen(np.zeros(3))
+
+
+def stage_attitude(stage: Stage) -> BaseMotion:
+    """The attitude the UAV holds during ``stage``, at rest (hover: level)."""
+    base = stage.base
+    if isinstance(base, (BaseTilt, BaseOscillation)):
+        return BaseMotion.tilted(base.roll, base.pitch)
+    return BaseMotion.hover()
+
 
 class BaseState:
-    """The mount's motion at one instant, world frame (Drake's conventions)."""
+    """The mount's motion at one instant, world frame (Drake's conventions).
 
-    __slots__ = (
-        "acceleration",
-        "angular_acceleration",
-        "angular_velocity",
-        "position",
-        "quaternion_wxyz",
-        "rotation",
-        "velocity",
-    )
+    The attitude is held through a stage (tilts do not rotate): it is the
+    stage's :func:`stage_attitude`, shared by every instant of the stage.
+    """
 
-    def __init__(self, rotation, position, velocity, acceleration) -> None:
-        self.rotation = rotation  # R_WM (3×3)
+    __slots__ = ("acceleration", "attitude", "position", "velocity")
+
+    #: The mount does not rotate [rad/s], [rad/s²] (world frame).
+    angular_velocity = _ZERO
+    angular_acceleration = _ZERO
+
+    def __init__(
+        self, attitude: BaseMotion, position=_ZERO, velocity=_ZERO, acceleration=_ZERO
+    ) -> None:
+        self.attitude = attitude  # its rotation is R_WM (3×3)
         self.position = position  # [m], world
         self.velocity = velocity  # [m/s], world
         self.acceleration = acceleration  # [m/s²], world, gravity excluded
-        self.angular_velocity = np.zeros(3)  # [rad/s] (tilts are held)
-        self.angular_acceleration = np.zeros(3)  # [rad/s²]
-        self.quaternion_wxyz = None  # filled in once, when first needed
 
-    def motion(self) -> BaseMotion:
-        """As :class:`dynamics.BaseMotion` (what the UAV's IMU reports)."""
-        quat = RotationMatrix(self.rotation).ToQuaternion()  # Drake: w, x, y, z
-        return BaseMotion(
-            (quat.x(), quat.y(), quat.z(), quat.w()),
-            self.rotation.T @ self.angular_velocity,
-            self.rotation.T @ self.angular_acceleration,
-            self.acceleration,
+    def motion_vector(self) -> np.ndarray:
+        """:meth:`dynamics.BaseMotion.as_vector` of what the UAV's IMU reports."""
+        # angular velocity and acceleration are zero in any frame
+        return np.concatenate(
+            [
+                self.attitude.orientation_xyzw,
+                self.angular_velocity,
+                self.angular_acceleration,
+                self.acceleration,
+            ]
         )
 
 
-def base_state(stage: Stage, t_in_stage: float) -> BaseState:
-    """The mount's motion ``t_in_stage`` seconds into ``stage`` [s]."""
+def base_state(
+    stage: Stage, t_in_stage: float, attitude: BaseMotion | None = None
+) -> BaseState:
+    """The mount's motion ``t_in_stage`` seconds into ``stage`` [s].
+
+    ``attitude``: the stage's :func:`stage_attitude`, if already at hand.
+    """
+    attitude = stage_attitude(stage) if attitude is None else attitude
     base = stage.base
-    if isinstance(base, (BaseTilt, BaseOscillation)):
-        rotation = (
-            RotationMatrix.MakeYRotation(base.pitch)
-            @ RotationMatrix.MakeXRotation(base.roll)
-        ).matrix()
-    else:
-        rotation = np.eye(3)
-    zero = np.zeros(3)
     if not isinstance(base, BaseOscillation):
-        return BaseState(rotation, zero, zero, zero)
+        return BaseState(attitude)
     w = 2 * np.pi * base.frequency  # [rad/s]
     d = np.asarray(base.direction)
     phase = w * t_in_stage
     return BaseState(
-        rotation,
+        attitude,
         base.amplitude * np.sin(phase) * d,
         base.amplitude * w * np.cos(phase) * d,
         -base.amplitude * w * w * np.sin(phase) * d,
@@ -86,12 +99,12 @@ class ArmPlant:
     """Drake's dynamics of an :class:`ArmModel` with a prescribed base.
 
     Args:
-        arm: The arm (its URDF, as re-rooted at the mount).
-        rotor_inertia: Reflected rotor inertia per joint, added to the mass
-            matrix's diagonal [kg·m²].
+        arm: The arm (its URDF, as re-rooted at the mount); its
+            :attr:`~dynamics.ArmModel.armature` (reflected rotor inertia per
+            joint [kg·m²]) is added to the mass matrix's diagonal.
     """
 
-    def __init__(self, arm: ArmModel, rotor_inertia) -> None:
+    def __init__(self, arm: ArmModel) -> None:
         plant = MultibodyPlant(time_step=0.0)
         (instance,) = Parser(plant).AddModelsFromString(arm.chain.urdf_xml, "urdf")
         tool = plant.GetBodyByName(arm.chain.tool_frame)
@@ -111,7 +124,7 @@ class ArmPlant:
         self.v_index = np.array([j.velocity_start() for j in joints])
         start = self.root.floating_velocities_start_in_v()
         self.base_index = np.arange(start, start + 6)
-        self.rotor = np.diag(np.asarray(rotor_inertia, dtype=float))
+        self.rotor = np.diag(arm.armature)
         self._aa = np.ix_(self.v_index, self.v_index)
         self._ab = np.ix_(self.v_index, self.base_index)
         self._q_root = self.root.floating_positions_start()
@@ -130,10 +143,9 @@ class ArmPlant:
         # one write of Drake's state vector: free body [qw qx qy qz x y z],
         # [ω v] (world), then the joints
         x, r = self._x, self._q_root
-        if base.quaternion_wxyz is None:
-            quat = RotationMatrix(base.rotation).ToQuaternion()
-            base.quaternion_wxyz = np.array([quat.w(), quat.x(), quat.y(), quat.z()])
-        x[r : r + 4] = base.quaternion_wxyz
+        quat = base.attitude.orientation_xyzw
+        x[r] = quat[3]
+        x[r + 1 : r + 4] = quat[:3]
         x[r + 4 : r + 7] = base.position
         vr = self._nq + self.base_index[0]
         x[vr : vr + 3] = base.angular_velocity

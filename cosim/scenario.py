@@ -173,10 +173,6 @@ class Scenario:
             [[0.0], np.cumsum([s.duration for s in self.stages])[:-1]]
         )
 
-    def stage_at(self, t: float) -> int:
-        """Index of the stage running at time t [s] (the first one before 0)."""
-        return int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, None))
-
     def start_pose(self) -> np.ndarray:
         """The arm's angles when the simulation starts [rad]."""
         if self.start_pose_deg is None:

@@ -60,8 +60,9 @@ def series_b(
 ) -> Scenario:
     """The paper's series B: a held payload while the UAV oscillates.
 
-    Stages ``settle`` (hover while the running average of 20 settles), then one
-    oscillation per frequency (``0.5 Hz``, ``2 Hz``), payload held throughout.
+    Stages ``settle`` (hover while the paper's running average of 20 samples
+    settles), then one oscillation per frequency (``0.5 Hz``, ``2 Hz``),
+    payload held throughout.
     The paper's "10 cm" oscillation is read as a 10 cm stroke, ± 5 cm about
     the hover point: ``amplitude`` 0.05 m.
 
@@ -105,15 +106,30 @@ def series_c(pose=(45, 45), mass=0.0363, stage_duration=15.0, rate=50.0) -> Scen
     return _hover("C", pose, [("mass", mass)], stage_duration, rate, notes)
 
 
-def paper_series(rate: float = 50.0) -> dict[str, Scenario]:
-    """All six of the paper's runs, by the paper's names, read at ``rate`` [Hz]."""
+def paper_series(
+    rate: float = 50.0,
+    *,
+    stage_a: float = 10.0,
+    stage_b: float = 10.0,
+    stage_c: float = 15.0,
+) -> dict[str, Scenario]:
+    """All six of the paper's runs, by the paper's names, read at ``rate`` [Hz].
+
+    Args:
+        rate: Servo read rate [Hz].
+        stage_a, stage_b, stage_c: Length of each stage of series A, B and C
+            [s] (the paper's: 10, 10 and 15 s).
+    """
+    a = {"stage_duration": stage_a, "rate": rate}
+    b = {"stage_duration": stage_b, "rate": rate}
+    c = {"stage_duration": stage_c, "rate": rate}
     return {
-        "A0-90": series_a((0, 90), rate=rate),
-        "A45-45": series_a((45, 45), rate=rate),
-        "A90-0": series_a((90, 0), rate=rate),
-        "B-horizontal": series_b("horizontal", rate=rate),
-        "B-vertical": series_b("vertical", rate=rate),
-        "C": series_c(rate=rate),
+        "A0-90": series_a((0, 90), **a),
+        "A45-45": series_a((45, 45), **a),
+        "A90-0": series_a((90, 0), **a),
+        "B-horizontal": series_b("horizontal", **b),
+        "B-vertical": series_b("vertical", **b),
+        "C": series_c(**c),
     }
 
 

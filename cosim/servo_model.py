@@ -17,11 +17,11 @@ reading is therefore ``−duty/1024 · stall``: calibration direction −1.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dynamics.servo import AX18A, MX28, ServoSpec
+from dynamics.servo import AX18A, MX28, ServoCalibration, ServoSpec
 
 from .exceptions import ScenarioError
 
@@ -34,14 +34,17 @@ class ServoModel:
     """Every parameter of one simulated servo, with its source or assumption.
 
     Attributes:
-        spec: Datasheet model (ticks, stall torque, no-load speed).
+        spec: Datasheet model (ticks, stall torque, gear ratio, no-load
+            speed).
         controller: ``"pid"`` (MX-28) or ``"compliance"`` (AX-18A).
-        p_gain, i_gain, d_gain: MX-28 PID registers (e-manual defaults 32, 0,
-            0); duty = P/8 · e + I·1000/2048 · ∫e dt + D·4/1000 · de/dt with e
-            in ticks (e-manual MX-28 gain conversions).
+        p_gain, i_gain, d_gain: MX-28 PID registers [register units]
+            (e-manual defaults 32, 0, 0); duty = P/8 · e + I·1000/2048 · ∫e dt
+            + D·4/1000 · de/dt with e in ticks (e-manual MX-28 gain
+            conversions).
         compliance_margin: AX-18A dead band [ticks] (e-manual default 1).
         compliance_slope: AX-18A ramp length [ticks] (e-manual default 32).
-        punch: AX-18A minimum duty outside the margin (e-manual default 32).
+        punch: AX-18A minimum duty outside the margin [register units]
+            (e-manual default 32).
         torque_limit: Duty limit [register units] (e-manual default 1023).
         torque_gain: Output torque per duty, in datasheet stall torques per
             full duty. Tuned so that the paper's Table I is reproduced (it
@@ -51,10 +54,12 @@ class ServoModel:
             Dynamixel-class servos: 0.02–0.09 N·m).
         stiction: Break-away friction [N·m], ≥ coulomb (assumed 1.3 ×).
         viscous: Viscous friction [N·m·s/rad] (assumed).
-        rotor_inertia: Motor rotor inertia reflected at the output, gear
-            ratio squared included [kg·m²] (assumed: ~1e-7 kg·m² rotor).
-        no_load_speed: [rad/s] at 12 V (e-manual: MX-28 55 rpm, AX-18A 97 rpm):
-            back-EMF takes the torque to zero at this speed.
+        rotor_inertia: Motor rotor inertia reflected at the output [kg·m²]:
+            ``spec.gear_ratio² · J_rotor``, the rotor turning gear-ratio times
+            faster than the joint (J_rotor assumed: ROBOTIS publishes none).
+        no_load_speed: Speed at which back-EMF takes the torque to zero
+            [rad/s]; ``None`` (default): the spec's datasheet value at 12 V
+            (not scaled with ``voltage``).
         voltage: Supply [V].
         load_offset: What Present Load reads at zero duty [register units,
             the motor's sense] (tuned: the zero that the paper's arm
@@ -77,14 +82,15 @@ class ServoModel:
     stiction: float = 0.04
     viscous: float = 0.01
     rotor_inertia: float = 0.004
-    no_load_speed: float = 5.76
+    no_load_speed: float | None = None
     voltage: float = 12.0
     load_offset: float = 0.0
     load_noise: float = 1.0
     latency: float = 0.0
-    name: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
+        if self.no_load_speed is None:
+            object.__setattr__(self, "no_load_speed", self.spec.no_load_speed)
         if self.controller not in ("pid", "compliance"):
             raise ScenarioError(
                 "servo.controller", self.controller, "'pid' or 'compliance'"
@@ -129,12 +135,26 @@ class ServoModel:
         """The same servo with frictionless gears."""
         return replace(self, coulomb=0.0, stiction=0.0, viscous=0.0)
 
+    def exact_calibration(self) -> ServoCalibration:
+        """The calibration that maps this servo's reading onto its duty's torque.
+
+        The simulated reading is ``−(duty + load_offset)/1024 · stall`` and the
+        joint torque at standstill ``duty · torque_per_duty``, so: gain
+        ``1024 · torque_per_duty / stall`` [-], offset ``−load_offset ·
+        torque_per_duty`` [N·m], direction −1 (friction and noise aside).
+        """
+        return ServoCalibration(
+            gain=1024 * self.torque_per_duty / self.stall_torque,
+            offset=-self.load_offset * self.torque_per_duty,
+            direction=-1,
+        )
+
 
 def mx28(**overrides) -> ServoModel:
-    """The MX-28 at joint 1, tuned to the paper (see :mod:`cosim.fidelity`)."""
+    """The MX-28 at joint 1, tuned to the paper's Table I."""
     # torque_gain, load_offset and coulomb were fitted once (Nelder–Mead over
     # both servos) so that PaperEstimator on simulated series A at POS(0, 90)
-    # gives Table I's running averages: see cosim.fidelity
+    # gives Table I's running averages (of 20 samples)
     params = dict(
         spec=MX28,
         controller="pid",
@@ -143,16 +163,14 @@ def mx28(**overrides) -> ServoModel:
         coulomb=0.0206,
         stiction=1.3 * 0.0206,  # break-away assumed 30 % above sliding
         viscous=0.01,
-        rotor_inertia=193**2 * 1.0e-7,
-        no_load_speed=55 * 2 * np.pi / 60,
-        name="MX-28",
+        rotor_inertia=MX28.gear_ratio**2 * 1.0e-7,  # J_rotor assumed [kg·m²]
     )
     params.update(overrides)
     return ServoModel(**params)
 
 
 def ax18a(**overrides) -> ServoModel:
-    """The AX-18A at joint 2, tuned to the paper (see :mod:`cosim.fidelity`)."""
+    """The AX-18A at joint 2, tuned to the paper's Table I (see :func:`mx28`)."""
     # fitted together with the MX-28's (see mx28)
     params = dict(
         spec=AX18A,
@@ -162,9 +180,7 @@ def ax18a(**overrides) -> ServoModel:
         coulomb=0.0147,
         stiction=1.3 * 0.0147,
         viscous=0.005,
-        rotor_inertia=254**2 * 0.5e-7,
-        no_load_speed=97 * 2 * np.pi / 60,
-        name="AX-18A",
+        rotor_inertia=AX18A.gear_ratio**2 * 0.5e-7,  # J_rotor assumed [kg·m²]
     )
     params.update(overrides)
     return ServoModel(**params)
@@ -182,7 +198,6 @@ class ServoController:
     """
 
     def __init__(self, servos: tuple[ServoModel, ...]) -> None:
-        self.servos = servos
         col = lambda attr: np.array([getattr(s, attr) for s in servos], dtype=float)  # noqa: E731
         self.pid = np.array([s.controller == "pid" for s in servos])
         self.kp = col("p_gain") / 8  # [duty/tick], e-manual MX-28 conversion

@@ -25,8 +25,6 @@ from lxml import etree
 from .resources import PAPER_ARM, PAPER_ARM_ON_QUADROTOR, example_robot_data_urdf
 from .servo import SERVOS
 
-#: No-load speed at 12 V [rad/s] (ROBOTIS e-manual: MX-28 55 rpm, AX-18A 97 rpm).
-_NO_LOAD_SPEED = {"MX-28": 55 * 2 * np.pi / 60, "AX-18A": 97 * 2 * np.pi / 60}
 _ALUMINIUM = 2700.0  # [kg/m³]
 _BRACKET_SECTION = (0.025, 0.002)  # [m] width × thickness, estimated
 
@@ -175,7 +173,7 @@ def _arm_robot(spec: ArmSpec) -> yourdfpy.Robot:
     ):
         limit = yourdfpy.Limit(
             effort=float(SERVOS[servo].stall_torque(12.0)),
-            velocity=float(_NO_LOAD_SPEED[servo]),
+            velocity=float(SERVOS[servo].no_load_speed),
             lower=float(limits[0]),
             upper=float(limits[1]),
         )

@@ -56,15 +56,12 @@ class ArmModel:
             model = pin.buildModelFromXML(chain.urdf_xml, pin.JointModelFreeFlyer())
         except (RuntimeError, ValueError) as exc:
             raise URDFError(chain.source, f"Pinocchio cannot load it: {exc}") from exc
-        if model.nq != 7 + len(chain.joint_names) or model.nv != 6 + len(
-            chain.joint_names
-        ):
+        n = self._nq = len(chain.joint_names)
+        if model.nq != 7 + n or model.nv != 6 + n:
             raise URDFError(chain.source, "Pinocchio's joints differ from the chain's")
         if tuple(model.names[2:]) != chain.joint_names:
             raise URDFError(chain.source, f"joint order {list(model.names[2:])}")
-        n_joints = len(chain.joint_names)
-        rotor = np.zeros(n_joints) if armature is None else armature
-        rotor = as_vector("armature", rotor, n_joints)
+        rotor = as_vector("armature", np.zeros(n) if armature is None else armature, n)
         if (rotor < 0).any():
             raise InvalidInput("armature", armature, "must be ≥ 0 [kg·m²]")
         model.armature[6:] = rotor
@@ -78,11 +75,10 @@ class ArmModel:
         tool = model.frames[self.tool_frame_id]
         self._tool_joint = tool.parentJoint
         self._tool_placement = tool.placement
-        self._nq = len(chain.joint_names)
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
         self._a = np.zeros(model.nv)
-        self._zero = frozen(np.zeros(self._nq))
+        self._zero = frozen(np.zeros(n))
         self._twin = None
 
     # ------------------------------------------------------------------ build
@@ -112,12 +108,15 @@ class ArmModel:
 
     @classmethod
     def from_urdf_string(
-        cls, text: str, mount_frame: str = "mount", tool_frame: str = "gripper"
+        cls,
+        text: str,
+        mount_frame: str = "mount",
+        tool_frame: str = "gripper",
+        armature=None,
     ) -> ArmModel:
         """Like :meth:`from_urdf`, from URDF XML text."""
-        return cls(
-            load_chain(text=text, mount_frame=mount_frame, tool_frame=tool_frame)
-        )
+        chain = load_chain(text=text, mount_frame=mount_frame, tool_frame=tool_frame)
+        return cls(chain, armature)
 
     # ------------------------------------------------------------- properties
     @property

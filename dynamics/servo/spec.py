@@ -1,8 +1,10 @@
-"""Dynamixel servo registers and their calibration to joint torques.
+"""Dynamixel servo datasheets and register conversions: :class:`ServoSpec`.
 
 Converts the raw values a Dynamixel MX-28 or AX-18A reports over protocol 1.0
-(Present Position, Present Load) and the ROS ``dynamixel_msgs/MotorState``
-fields into joint angles and torques, and stores per-joint calibrations.
+(Present Position, Present Speed, Present Load) and the ROS
+``dynamixel_msgs/MotorState`` fields into joint angles, speeds and
+uncalibrated torques, and back. Per-joint calibrations, mapping those torques
+onto the URDF joints, are in :mod:`dynamics.servo.calibration`.
 
 Sign convention: a servo's Present Load sign (bit 10 set = CW) is in the
 servo's own sense, and so is the sign of every fraction and torque a
@@ -74,6 +76,7 @@ class ServoSpec:
             pairs, sorted by voltage.
         voltage_range: Operating supply voltage (min, max) in [V].
         gear_ratio: Gearbox reduction [-].
+        no_load_speed: Output speed without load at 12 V in [rad/s].
         mass_kg: Servo mass in [kg].
         size_m: Case width, height, depth in [m].
         rpm_per_speed_unit: Present Speed resolution in [rpm/unit].
@@ -86,6 +89,7 @@ class ServoSpec:
     stall_torque_points: tuple[tuple[float, float], ...]
     voltage_range: tuple[float, float]
     gear_ratio: float
+    no_load_speed: float
     mass_kg: float
     size_m: tuple[float, float, float]
     rpm_per_speed_unit: float = 0.114
@@ -191,7 +195,7 @@ class ServoSpec:
             np.round(np.abs(arr) * 30 / np.pi / self.rpm_per_speed_unit), 1023
         )
         raw = units.astype(np.int64) + np.where((arr < 0) & (units > 0), 1024, 0)
-        return raw.item() if scalar else raw
+        return np.int64(raw) if scalar else raw
 
     def load_register_to_fraction(self, raw):
         """Present Load as a signed fraction of stall torque [-], servo sense.
@@ -282,6 +286,7 @@ MX28 = ServoSpec(
     stall_torque_points=((11.1, 2.3), (12.0, 2.5), (14.8, 3.1)),
     voltage_range=(10.0, 14.8),  # e-manual operating voltage
     gear_ratio=193.0,  # e-manual: 193:1
+    no_load_speed=55 * 2 * np.pi / 60,  # e-manual: 55 rpm at 12 V
     mass_kg=0.072,  # e-manual: 72 g for MX-28T/R (77 g for AT/AR)
     size_m=(0.0356, 0.0506, 0.0355),  # e-manual: 35.6 × 50.6 × 35.5 mm
     rpm_per_speed_unit=0.114,  # e-manual: Present Speed unit 0.114 rpm
@@ -297,6 +302,7 @@ AX18A = ServoSpec(
     stall_torque_points=((12.0, 1.8),),  # e-manual: 1.8 N·m at 12 V only
     voltage_range=(9.0, 12.0),  # e-manual operating voltage
     gear_ratio=254.0,  # e-manual: 254:1
+    no_load_speed=97 * 2 * np.pi / 60,  # e-manual: 97 rpm at 12 V
     mass_kg=0.0559,  # e-manual: 55.9 g (AX-18F is 54.5 g)
     size_m=(0.032, 0.050, 0.040),  # e-manual: 32 × 50 × 40 mm
     rpm_per_speed_unit=0.111,  # e-manual: Present Speed unit about 0.111 rpm

@@ -13,7 +13,7 @@ from estimator import Recording
 
 from .exceptions import ScenarioError
 from .friction import friction_step
-from .plant import ArmPlant, BaseState, base_state
+from .plant import ArmPlant, BaseState, base_state, stage_attitude
 from .scenario import Scenario
 from .servo_model import DUTY_MAX, ServoController, ServoModel, paper_servos
 
@@ -21,14 +21,19 @@ from .servo_model import DUTY_MAX, ServoController, ServoModel, paper_servos
 STEP = 0.002
 
 
-def _load_register(duty: np.ndarray, rng, servos) -> np.ndarray:
-    """Present Load [register] for each duty: magnitude, bit 10 for CW."""
-    noise = np.array([s.load_noise for s in servos]) * rng.standard_normal(len(servos))
-    reported = duty + np.array([s.load_offset for s in servos]) + noise
-    magnitude = np.clip(np.round(np.abs(reported)), 0, DUTY_MAX)
-    # the register reports the external load's direction: opposite the motor's
-    cw = (reported > 0) & (magnitude > 0)
-    return (magnitude + 1024 * cw).astype(np.int64)
+def _with_rotor_inertia(arm: ArmModel, servos: Sequence[ServoModel]) -> ArmModel:
+    """``arm`` with the servos' reflected rotor inertia as its armature."""
+    rotor = np.array([s.rotor_inertia for s in servos])
+    if np.array_equal(arm.armature, rotor):
+        return arm
+    if arm.armature.any() and not np.allclose(arm.armature, rotor, rtol=1e-9, atol=0):
+        raise ScenarioError(
+            "arm.armature",
+            arm.armature.tolist(),
+            f"differs from the servos' rotor_inertia {rotor.tolist()} [kg·m²]: "
+            "give one of them (or both the same)",
+        )
+    return ArmModel(arm.chain, armature=rotor)
 
 
 def simulate(
@@ -59,9 +64,13 @@ def simulate(
         seed: Seed of the sensor noise.
         step: Simulation step [s].
 
+    The plant's rotor inertia is the servos' ``rotor_inertia``: ``arm`` is
+    simulated with it as its armature (an ``arm`` without armature is fine).
+
     Raises:
-        ScenarioError: A pose outside the joint limits, or servos that do not
-            match the arm — before anything is simulated.
+        ScenarioError: A pose outside the joint limits, servos that do not
+            match the arm, or an arm whose non-zero armature differs from the
+            servos' rotor inertia — before anything is simulated.
     """
     arm = ArmModel.from_urdf() if arm is None else arm
     servos = paper_servos() if servo is None else tuple(servo)
@@ -72,8 +81,7 @@ def simulate(
     scenario.check_limits(arm.lower_limits, arm.upper_limits)
     if not (np.isfinite(step) and 0 < step <= 0.5 / scenario.rate):
         raise ScenarioError("step", step, f"must be in (0, {0.5 / scenario.rate}] s")
-    rng = np.random.default_rng(seed)
-    plant = ArmPlant(arm, [s.rotor_inertia for s in servos])
+    plant = ArmPlant(_with_rotor_inertia(arm, servos))
     controller = ServoController(servos)
     specs = [s.spec for s in servos]
     coulomb = np.array([s.coulomb for s in servos])
@@ -90,18 +98,26 @@ def simulate(
         )
         for st in scenario.stages
     ]
+    attitudes = [stage_attitude(st) for st in scenario.stages]
+    # settling: the UAV hovers at the first stage's attitude
+    settling = BaseState(attitudes[0])
     starts = scenario.starts
     ends = list(starts[1:])
     latency = max(s.latency for s in servos)
+    # (t, ticks, duty, speed) of the last steps, for the bus's latency
     history: deque = deque(maxlen=int(np.ceil(latency / step)) + 2)
 
+    n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
+    read_times = np.arange(n_reads) / scenario.rate
+    load_noise = np.array([s.load_noise for s in servos])
+    load_noise = load_noise * np.random.default_rng(seed).standard_normal(
+        (n_reads, arm.nq)
+    )
+    keys = ("ticks", "duty", "speed", "tau", "q", "stuck", "base", "stage")
+    rows = {key: [] for key in keys}
     q = scenario.start_pose()
     v = np.zeros(arm.nq)
     stage_index = -1
-    n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
-    read_times = np.arange(n_reads) / scenario.rate
-    keys = ("ticks", "load", "speed", "tau", "q", "stuck", "base", "stage")
-    rows = {key: [] for key in keys}
     next_read = 0
     n_steps = int(np.ceil((scenario.duration + scenario.settle) / step))
     for i in range(n_steps + 1):
@@ -111,11 +127,10 @@ def simulate(
         if k != stage_index:
             plant.set_payload(stage.payload_mass, stage.payload_com)
             stage_index = k
-        if t < 0:  # settling: the UAV hovers at the first stage's attitude
-            base = base_state(stage, 0.0)
-            base = BaseState(base.rotation, np.zeros(3), np.zeros(3), np.zeros(3))
+        if t < 0:
+            base = settling
         else:
-            base = base_state(stage, t - starts[k])
+            base = base_state(stage, t - starts[k], attitudes[k])
         ticks = np.round(q / rad_per_tick) + centre  # the encoder
         duty = controller.duty(goals[k], ticks, step)
         motor = controller.motor_torque(duty, v)
@@ -123,42 +138,36 @@ def simulate(
         friction, v_next, held = friction_step(
             mass, rhs + motor - viscous * v, v, step, coulomb, stiction
         )
-        history.append(
-            (
-                t,
-                ticks,
-                duty,
-                motor + friction - viscous * v,
-                q.copy(),
-                held,
-                base,
-                k,
-                v_next,
-            )
-        )
+        history.append((t, ticks, duty, v_next))
         while next_read < n_reads and t + 1e-12 >= read_times[next_read]:
-            old = history[0] if latency > 0 else history[-1]
+            old = history[0]  # the oldest, until the latency has passed
             for entry in history:
                 if entry[0] <= t - latency + 1e-12:
                     old = entry
-            _, r_ticks, r_duty, _, _, _, _, _, r_speed = old
-            rows["ticks"].append(r_ticks)
-            rows["load"].append(_load_register(r_duty, rng, servos))
-            rows["speed"].append(
-                [
-                    sp.rad_s_to_speed_register(w)
-                    for sp, w in zip(specs, r_speed, strict=True)
-                ]
-            )
-            _, _, _, applied, q_true, stuck, b, kk, _ = history[-1]
-            rows["tau"].append(applied)
-            rows["q"].append(q_true)
-            rows["stuck"].append(stuck)
-            rows["base"].append(b.motion().as_vector())
-            rows["stage"].append(kk)
+            rows["ticks"].append(old[1])
+            rows["duty"].append(old[2])
+            rows["speed"].append(old[3])
+            rows["tau"].append(motor + friction - viscous * v)
+            rows["q"].append(q)
+            rows["stuck"].append(held)
+            rows["base"].append(base.motion_vector())
+            rows["stage"].append(k)
             next_read += 1
         q = q + step * v_next
         v = v_next
+    # Present Load, as a fraction: −(duty + offset + noise)/1024 (it reports
+    # the external load, opposite the motor's duty), at most 1023/1024
+    offset = np.array([s.load_offset for s in servos])
+    duties = np.reshape(rows["duty"], (n_reads, arm.nq))
+    reported = -(duties + offset + load_noise) / 1024
+    reported = np.clip(reported, -DUTY_MAX / 1024, DUTY_MAX / 1024)
+    speeds = np.reshape(rows["speed"], (n_reads, arm.nq))
+    load_register = np.column_stack(
+        [sp.fraction_to_load_register(reported[:, j]) for j, sp in enumerate(specs)]
+    )
+    speed_register = np.column_stack(
+        [sp.rad_s_to_speed_register(speeds[:, j]) for j, sp in enumerate(specs)]
+    )
     stage_of = np.array(rows["stage"])
     masses = np.array([scenario.stages[j].payload_mass for j in stage_of])
     coms = np.array([scenario.stages[j].payload_com for j in stage_of])
@@ -174,8 +183,8 @@ def simulate(
         read_times,
         specs,
         np.array(rows["ticks"]),
-        load_register=np.array(rows["load"]),
-        speed_register=np.array(rows["speed"]),
+        load_register=load_register,
+        speed_register=speed_register,
         voltage=servos[0].voltage,
         base=np.array(rows["base"]),
         truth=truth,
