@@ -6,14 +6,12 @@ import numpy as np
 import pytest
 
 from dynamics import (
-    MX28,
     ArmModel,
     BaseMotion,
     FrameNotFound,
     InvalidInput,
     NotSerialChain,
     Payload,
-    ServoRangeError,
     URDFError,
     example_robot_data_urdf,
     urdf_path,
@@ -28,11 +26,6 @@ BRANCHED = """<robot name="branched">
   <joint name="to_gripper" type="fixed">
     <parent link="a"/><child link="gripper"/></joint>
 </robot>"""
-
-
-@pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_urdf()
 
 
 def test_missing_file_names_it(tmp_path):
@@ -107,11 +100,11 @@ def test_chain_without_movable_joint_is_refused():
 @pytest.mark.parametrize(
     "value", [[0.1], [0.1, 0.2, 0.3], [0.1, np.nan], [np.inf, 0.0], ["x", "y"]]
 )
-def test_bad_state_vector_names_the_argument(arm, name, value):
+def test_bad_state_vector_names_the_argument(paper_arm, name, value):
     args = {"q": [0.1, 0.2], "v": None, "a": None}
     args[name] = value
     with pytest.raises(InvalidInput) as err:
-        arm.joint_torques(args["q"], args["v"], args["a"])
+        paper_arm.joint_torques(args["q"], args["v"], args["a"])
     assert err.value.argument == name
     assert str(err.value).startswith(f"{name}:")
 
@@ -120,14 +113,14 @@ def test_bad_state_vector_names_the_argument(arm, name, value):
     "method",
     ["joint_torques", "payload_regressor", "mount_wrench", "composite_inertia"],
 )
-def test_every_entry_point_checks_q(arm, method):
+def test_every_entry_point_checks_q(paper_arm, method):
     with pytest.raises(InvalidInput, match="q"):
-        getattr(arm, method)([np.nan, 0.0])
+        getattr(paper_arm, method)([np.nan, 0.0])
 
 
-def test_base_of_the_wrong_type(arm):
+def test_base_of_the_wrong_type(paper_arm):
     with pytest.raises(TypeError, match="BaseMotion"):
-        arm.joint_torques([0.1, 0.2], base=(0, 0, 0, 1))
+        paper_arm.joint_torques([0.1, 0.2], base=(0, 0, 0, 1))
 
 
 @pytest.mark.parametrize(
@@ -146,17 +139,8 @@ def test_bad_payload_names_the_field(kwargs, field):
     assert err.value.argument == field
 
 
-def test_unnormalised_quaternion_reaches_the_user(arm):
+def test_unnormalised_quaternion_reaches_the_user(paper_arm):
     with pytest.raises(InvalidInput, match="norm 2"):
-        arm.joint_torques([0.1, 0.2], base=BaseMotion(orientation_xyzw=(0, 0, 0, 2)))
-
-
-@pytest.mark.parametrize("ticks", [-1, 4096])
-def test_ticks_out_of_range_name_the_value(ticks):
-    with pytest.raises(ServoRangeError, match=str(ticks)):
-        MX28.ticks_to_rad(ticks)
-
-
-def test_raw_load_above_2047_names_the_value():
-    with pytest.raises(ServoRangeError, match="2048"):
-        MX28.load_register_to_fraction(2048)
+        paper_arm.joint_torques(
+            [0.1, 0.2], base=BaseMotion(orientation_xyzw=(0, 0, 0, 2))
+        )

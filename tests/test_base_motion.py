@@ -5,12 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dynamics import GRAVITY, ArmModel, BaseMotion, InvalidInput, Payload
-
-
-@pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_urdf()
+from dynamics import GRAVITY, BaseMotion, InvalidInput, Payload
 
 
 def test_hover_is_identity_and_at_rest():
@@ -38,27 +33,27 @@ def test_tilted_rotation_is_pitch_after_roll():
 
 
 @pytest.mark.parametrize("pitch_deg", [-20, 10, 35])
-def test_pitching_the_mount_is_turning_joint_1(arm, pitch_deg):
+def test_pitching_the_mount_is_turning_joint_1(paper_arm, pitch_deg):
     # the axes are the mount's −y: pitching the UAV by θ about +y is the arm
     # turned by −θ at joint 1 (the paper's droneAngle, with its sign)
     theta = np.radians(pitch_deg)
     q = np.radians([45, 45])
     payload = Payload(0.273)
     np.testing.assert_allclose(
-        arm.joint_torques(q, base=BaseMotion.tilted(0, theta), payload=payload),
-        arm.joint_torques(q - [theta, 0], payload=payload),
+        paper_arm.joint_torques(q, base=BaseMotion.tilted(0, theta), payload=payload),
+        paper_arm.joint_torques(q - [theta, 0], payload=payload),
         atol=1e-14,
     )
 
 
 @pytest.mark.parametrize("acc", [-3.0, 2.0, 9.0])
-def test_vertical_acceleration_scales_static_torques(arm, acc):
+def test_vertical_acceleration_scales_static_torques(paper_arm, acc):
     # the paper's weightDynamixel = m (droneVertAcc + g)
     q = np.radians([0, 90])
     base = BaseMotion(linear_acceleration=(0, 0, acc))
     np.testing.assert_allclose(
-        arm.joint_torques(q, base=base),
-        arm.joint_torques(q) * (GRAVITY + acc) / GRAVITY,
+        paper_arm.joint_torques(q, base=base),
+        paper_arm.joint_torques(q) * (GRAVITY + acc) / GRAVITY,
         rtol=1e-12,
     )
 

@@ -47,7 +47,7 @@ def test_recovery_on_a_moving_base_and_arm(arm):
     n = 60
     q = rng.uniform(-1.0, 1.0, size=(n, 2))
     v, a = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
-    from conftest import random_base
+    from model_cases import random_base
 
     bases = [random_base(rng) for _ in range(n)]
     tau = np.array(

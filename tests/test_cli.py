@@ -7,29 +7,27 @@ import sys
 
 import numpy as np
 import pytest
+from estimator_data import static_recording
 
 from cosim.cli import main
-from dynamics import ArmModel, Payload
+from dynamics import Payload, example_robot_data_urdf
 
 
-def test_model_prints_the_paper_table(capsys):
+def test_model_prints_the_paper_table(capsys, paper_arm):
     assert main(["model"]) == 0
     out = capsys.readouterr().out
-    arm = ArmModel.from_urdf()
     for pose in [(0, 90), (45, 45), (90, 0)]:
         row = next(line for line in out.splitlines() if line.startswith(f"POS{pose}"))
         numbers = [float(x) for x in row.split(")")[1].split()]
         q = np.radians(pose)
-        empty = arm.joint_torques(q)
-        loaded = arm.joint_torques(q, payload=Payload(0.273))
+        empty = paper_arm.joint_torques(q)
+        loaded = paper_arm.joint_torques(q, payload=Payload(0.273))
         expected = [empty[0], loaded[0], empty[1], loaded[1]]
         np.testing.assert_allclose(numbers, expected, atol=5e-5)  # printed to 1e-4
     assert "joint1" in out and "0.273 kg" in out
 
 
 def test_model_on_another_urdf_and_pose(capsys):
-    from dynamics import example_robot_data_urdf
-
     path = example_robot_data_urdf("borinot_description/urdf/borinot_flying_arm_2.urdf")
     code = main(
         [
@@ -72,13 +70,10 @@ def test_console_script_runs():
     assert "Static joint torques" in result.stdout
 
 
-def test_calibrate_then_fit_from_files(tmp_path, capsys):
-    from estimator_data import static_recording
-
-    arm = ArmModel.from_urdf()
+def test_calibrate_then_fit_from_files(tmp_path, capsys, paper_arm):
     poses = [(0, 90), (45, 45), (90, 0)]
     for i, mass in enumerate((0.0, 0.273)):
-        static_recording(arm, poses, Payload(mass)).save(tmp_path / f"cal{i}.npz")
+        static_recording(paper_arm, poses, Payload(mass)).save(tmp_path / f"cal{i}.npz")
     cal = tmp_path / "cal.json"
     assert (
         main(
@@ -92,7 +87,9 @@ def test_calibrate_then_fit_from_files(tmp_path, capsys):
         == 0
     )
     assert "gain 1.0000" in capsys.readouterr().out  # the data were exact
-    static_recording(arm, [(45, 45), (30, 60)], Payload(0.2)).save(tmp_path / "run.npz")
+    static_recording(paper_arm, [(45, 45), (30, 60)], Payload(0.2)).save(
+        tmp_path / "run.npz"
+    )
     assert main(["fit", str(tmp_path / "run.npz"), "--calibration", str(cal)]) == 0
     out = capsys.readouterr().out
     mass_row = next(line for line in out.splitlines() if line.startswith("mass"))

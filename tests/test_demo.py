@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import time
 
 import pytest
 
+from cosim import paper_series
 from cosim.cli import main
 from cosim.demo import TABLE_ONE_COLUMNS, demo_series, run_demo
 from cosim.evaluation import StageResult
-from cosim.scenarios import paper_series
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 RUNS = ("A0-90", "A45-45", "A90-0", "B-horizontal", "B-vertical", "C")
@@ -24,13 +25,19 @@ def _rows(path):
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    """One quick demo through the API and one through the CLI (same seed)."""
+    """One quick demo through the API and one through the CLI (same seed).
+
+    Also the wall-clock time around the API call [s], which must contain the
+    demo's own account of it.
+    """
     api_dir = tmp_path_factory.mktemp("api")
     cli_dir = tmp_path_factory.mktemp("cli")
     lines: list[str] = []
+    started = time.perf_counter()
     result = run_demo(api_dir, quick=True, progress=lines.append)
+    elapsed = time.perf_counter() - started
     status = main(["demo", "--quick", "--out", str(cli_dir)])
-    return result, api_dir, cli_dir, status, lines
+    return result, api_dir, cli_dir, status, lines, elapsed
 
 
 def test_quick_runs_are_the_paper_runs_shortened():
@@ -54,9 +61,10 @@ def test_unwritable_out_is_exit_2(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_demo_writes_every_file(demo):
-    result, api_dir, cli_dir, status, lines = demo
+    result, api_dir, cli_dir, status, lines, elapsed = demo
     assert status == 0
-    assert result.seconds > 0
+    # the demo times itself from inside the call: within what the caller saw
+    assert 0 < result.seconds <= elapsed
     names = ["results.csv", "table_one.csv", "summary.csv"]
     names += [f"figure_{run}.png" for run in RUNS]
     for directory in (api_dir, cli_dir):
@@ -99,13 +107,27 @@ def test_table_one_csv(demo):
     assert len(summary) == len(result.results) // 3
 
 
+#: [kg] per Table I row (0, 138, 273, 360 g): how far the quick demo's
+#: running average of 20 may be from the paper's. The statistic is the mean
+#: of the running average over the settled part of a 4 s stage of A0-90 (the
+#: last 2 s, evaluate's skip); the paper's algorithm does not use the fitted
+#: calibration, so only the run's simulation seed moves it. Its seed-to-seed
+#: spread s (sample std) was measured by simulating that run for seeds 0–29
+#: in a scratch script (not kept): the mean m over the seeds was 12.2, 131.9,
+#: 267.4 and 352.9 g, s = 0.30, 0.33, 0.33 and 0.27 g. Tolerance =
+#: |paper − m| + 4 s (4 s: any seed's value, near normal, stays inside),
+#: rounded up to the gram: 6.3 + 1.2 = 7.5 → 8, 1.1 + 1.3 = 2.4 → 3,
+#: 0.7 + 1.3 = 2.1 → 3 and 2.8 + 1.1 = 3.8 → 4 g. The quick and full runs do
+#: not agree (the empty row reads 16.7 g on the full 10 s stages): these
+#: tolerances hold for the quick demo only.
+TABLE_ONE_TOLERANCE = (0.008, 0.003, 0.003, 0.004)
+
+
 @pytest.mark.slow
 def test_table_one_running_averages_match_the_paper(demo):
-    # The servo models were tuned to the paper's Table I on its 10 s stages.
-    # The quick demo's stages are 4 s, of which the last 2 s are averaged
-    # (evaluate's skip): the running average of 20 has settled by then (its
-    # time constant is about 0.4 s at 50 Hz), so the mean is the same level,
-    # only over fewer samples; the same 0.015 kg tolerance holds.
+    # The servo models were tuned to the paper's Table I: the simulated paper
+    # algorithm reproduces its running averages, each row to its tolerance.
     result, *_ = demo
-    for row in result.table_one:
-        assert abs(row["sim_runavg20"] - row["paper_runavg20"]) < 0.015, row
+    assert len(result.table_one) == len(TABLE_ONE_TOLERANCE)
+    for row, tolerance in zip(result.table_one, TABLE_ONE_TOLERANCE, strict=True):
+        assert abs(row["sim_runavg20"] - row["paper_runavg20"]) < tolerance, row

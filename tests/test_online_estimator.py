@@ -1,22 +1,24 @@
 """OnlineEstimator and its one CasADi step function, on the paper's arm.
 
 Data come from Pinocchio (``ArmModel.joint_torques``) with seeded Gaussian
-torque noise; tolerances are derived from the statistics of that noise, as
-each test says.
+torque noise. Tolerances come from the statistics of that noise or from
+float64 round-off, as each test says; the one design margin (the pose
+tour's std ratio, a deterministic number: P does not depend on the data)
+says so where it is checked.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from dynamics import ArmModel, BaseMotion, Payload
-from dynamics.exceptions import InvalidInput
-from dynamics.servo import ServoCalibration
-from estimator.online_estimator import OnlineEstimator
+from dynamics import BaseMotion, InvalidInput, Payload, ServoCalibration
+from estimator import OnlineEstimator, OnlineTuning, Recording
+from estimator.online_estimator import _evaluator
 from estimator.online_layout import (
     EVENT_NONFINITE,
     EVENT_QUATERNION,
@@ -27,8 +29,7 @@ from estimator.online_layout import (
     param_layout,
     state_layout,
 )
-from estimator.online_tuning import OnlineTuning, chi2_quantile
-from estimator.recording import Recording
+from estimator.online_tuning import chi2_quantile
 
 RATE = 50.0  # [Hz], the paper's loop
 DT = 1.0 / RATE
@@ -74,11 +75,6 @@ def motion_signs(q, threshold=OnlineTuning.motion_threshold):
     return np.array(signs), np.array(lasts)
 
 
-@pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_urdf()
-
-
 def feed(est, t, q, tau):
     """Update over rows; returns the list of estimates."""
     return [est.update(tk, qk, tauk) for tk, qk, tauk in zip(t, q, tau, strict=True)]
@@ -91,22 +87,17 @@ def constant_run(arm, payload, n, seed, q=POS_45_45):
     return np.arange(n) * DT, np.tile(q, (n, 1)), tau
 
 
+#: The PayloadEstimate fields a flagged sample does change (or may: extras).
+CHANGED_WHEN_FLAGGED = {"n_rejected", "events", "extras"}
+
+
 def fields_of(e):
     """Every field that must not change when a sample is flagged."""
-    return dict(
-        mass=e.mass,
-        com=e.com,
-        mass_std=e.mass_std,
-        com_std=e.com_std,
-        covariance=e.covariance,
-        identifiable=e.identifiable,
-        valid=e.valid,
-        settled=e.settled,
-        residual_rms=e.residual_rms,
-        condition_number=e.condition_number,
-        n_samples=e.n_samples,
-        t=e.t,
-    )
+    return {
+        f.name: getattr(e, f.name)
+        for f in dataclasses.fields(e)
+        if f.name not in CHANGED_WHEN_FLAGGED
+    }
 
 
 def assert_same_estimate(a, b):
@@ -114,17 +105,30 @@ def assert_same_estimate(a, b):
         np.testing.assert_array_equal(x, y, err_msg=name)  # NaN == NaN here
 
 
+def raw_input(nq, t, q, tau, base=HOVER):
+    """The step function's input vector x of one sample (base: a raw vector)."""
+    lay = input_layout(nq)
+    x = np.zeros(lay.size)
+    x[lay.t], x[lay.q], x[lay.tau], x[lay.base] = t, q, tau, base
+    return x
+
+
+def raw_step(est, state, x):
+    """One call of ``est``'s step function on numpy arrays: (state', output)."""
+    return tuple(np.asarray(r).ravel() for r in est.step_function(state, x, est.params))
+
+
 # ---------------------------------------------------------------- accuracy
-def test_noise_free_poses_converge_and_tool_y_is_unknown(arm):
+def test_noise_free_poses_converge_and_tool_y_is_unknown(paper_arm):
     # Noise-free data are consistent, so the error decays geometrically; a
     # small assumed σ shortens the filter's memory √(R/Q) and with it the
     # time to forget the prior. 1e-6 relative is far above round-off.
     payload = Payload(0.2, (0.01, 0.0, -0.02))
     poses = np.radians([(45, 45), (30, 60), (60, 10)])
-    est = OnlineEstimator(arm, noise_std=1e-3)
+    est = OnlineEstimator(paper_arm, noise_std=1e-3)
     for k in range(600):
         q = poses[k % 3]
-        e = est.update(k * DT, q, arm.joint_torques(q, payload=payload))
+        e = est.update(k * DT, q, paper_arm.joint_torques(q, payload=payload))
     np.testing.assert_allclose(e.mass, 0.2, rtol=1e-6)
     np.testing.assert_allclose(e.com[[0, 2]], [0.01, -0.02], rtol=1e-6)
     # the joint axes are along tool y: that offset never loads a joint
@@ -136,18 +140,18 @@ def test_noise_free_poses_converge_and_tool_y_is_unknown(arm):
     assert est.n_accepted == 600 and est.n_rejected == 0 and est.n_flagged == 0
 
 
-def test_moving_arm_on_a_moving_base(arm):
+def test_moving_arm_on_a_moving_base(paper_arm):
     # Tilt, rotation, base and joint accelerations all enter through the twin.
     # The payload sits at the tool origin, so the neglected inertia columns
     # (m(|c|² 1 − c cᵀ) about that origin) are zero and the data stay exact.
     rng = np.random.default_rng(21)
     payload = Payload(0.25)
-    est = OnlineEstimator(arm, noise_std=1e-3)
+    est = OnlineEstimator(paper_arm, noise_std=1e-3)
     for k in range(300):
         quat = np.r_[rng.normal(0.0, 0.1, 3), 1.0]
         base = BaseMotion(quat / np.linalg.norm(quat), *rng.normal(0.0, 1.0, (3, 3)))
         q, v, a = rng.uniform(0.2, 1.2, 2), rng.normal(0, 1, 2), rng.normal(0, 3, 2)
-        tau = arm.joint_torques(q, v, a, base, payload)
+        tau = paper_arm.joint_torques(q, v, a, base, payload)
         e = est.update(k * DT, q, tau, v, a, base)
     np.testing.assert_allclose(e.mass, 0.25, rtol=1e-6)
     np.testing.assert_allclose(e.com, 0.0, atol=1e-8)  # [m]
@@ -156,20 +160,20 @@ def test_moving_arm_on_a_moving_base(arm):
     assert e.identifiable.all() and est.n_accepted == 300
 
 
-def test_one_pose_cannot_separate_the_in_plane_offset(arm):
+def test_one_pose_cannot_separate_the_in_plane_offset(paper_arm):
     # At POS(45, 45) α + β = 90°: the tool x offset has no lever, and at
     # POS(0, 90) sin α = 0: mass and offset are one combination (τ1 = τ2).
     payload = Payload(0.2, (0.01, 0.0, -0.02))
-    est = OnlineEstimator(arm, noise_std=SIGMA)
-    e = feed(est, *constant_run(arm, payload, 200, seed=1))[-1]
+    est = OnlineEstimator(paper_arm, noise_std=SIGMA)
+    e = feed(est, *constant_run(paper_arm, payload, 200, seed=1))[-1]
     assert e.identifiable.tolist() == [True, False, False, True]
     assert abs(e.mass - 0.2) < 5 * e.mass_std
-    est = OnlineEstimator(arm, noise_std=SIGMA)
-    e = feed(est, *constant_run(arm, payload, 200, 2, np.radians([0, 90])))[-1]
+    est = OnlineEstimator(paper_arm, noise_std=SIGMA)
+    e = feed(est, *constant_run(paper_arm, payload, 200, 2, np.radians([0, 90])))[-1]
     assert not e.identifiable.any() and np.isnan(e.mass) and not e.valid
 
 
-def test_grasp_and_release_are_detected_fast(arm):
+def test_grasp_and_release_are_detected_fast(paper_arm):
     # 2 s empty, 2 s holding 0.273 kg, 2 s empty. A change is gated at first;
     # the CUSUM fires on its third sample (40 ms). After the reset the mass
     # std per sample is ≈ 14 g (√2 σ over the 0.51 m lever difference), so 8
@@ -177,12 +181,13 @@ def test_grasp_and_release_are_detected_fast(arm):
     n = 100
     empty, loaded = Payload(0.0), Payload(LOAD)
     parts = [
-        constant_run(arm, p, n, s) for p, s in ((empty, 1), (loaded, 2), (empty, 3))
+        constant_run(paper_arm, p, n, s)
+        for p, s in ((empty, 1), (loaded, 2), (empty, 3))
     ]
     t = np.arange(3 * n) * DT
     q = np.vstack([p[1] for p in parts])
     tau = np.vstack([p[2] for p in parts])
-    est = OnlineEstimator(arm, noise_std=SIGMA)
+    est = OnlineEstimator(paper_arm, noise_std=SIGMA)
     estimates = feed(est, t, q, tau)
     events = [(e.t, e.events) for e in estimates if "change" in e.events]
     assert len(events) == 2
@@ -199,47 +204,49 @@ def test_grasp_and_release_are_detected_fast(arm):
     assert at[t_grasp].extras["t_change"] == t_grasp
 
 
-def test_no_false_alarm_in_a_minute(arm):
+def test_no_false_alarm_in_a_minute(paper_arm):
     # 3000 samples of an unchanged load: the CUSUM (k = 1.5σ, h = 8σ) has a
     # mean run to false alarm of ~1e11 samples. The 3σ gate rejects 0.27 %
     # (≈ 8 of 3000, sd ≈ 3): 1 % is a bound that no seed should reach.
-    est = OnlineEstimator(arm, noise_std=SIGMA)
-    estimates = feed(est, *constant_run(arm, Payload(LOAD), 3000, seed=7))
+    est = OnlineEstimator(paper_arm, noise_std=SIGMA)
+    estimates = feed(est, *constant_run(paper_arm, Payload(LOAD), 3000, seed=7))
     assert all("change" not in e.events for e in estimates)
     assert est.n_rejected < 30
     assert all(e.valid for e in estimates[10:])
     assert abs(estimates[-1].mass - LOAD) < 5 * estimates[-1].mass_std
 
 
-def test_spikes_are_gated(arm):
+def test_spikes_are_gated(paper_arm):
     # The paper's series B: single samples with 0.3 kg worth of extra torque
-    # (both signs), one a second. Each must be gated (estimate untouched,
-    # well under the 1 % asked) and none may count as a change.
-    t, q, tau = constant_run(arm, Payload(LOAD), 1000, seed=11)
-    spike = arm.joint_torques(POS_45_45, payload=Payload(0.3)) - arm.joint_torques(
-        POS_45_45
-    )
+    # (both signs), one a second. Each must be gated and none may count as a
+    # change. A gated sample never reaches the update: mass and com stay bit
+    # for bit what they were (far inside the 1 % asked).
+    t, q, tau = constant_run(paper_arm, Payload(LOAD), 1000, seed=11)
+    spike = paper_arm.joint_torques(
+        POS_45_45, payload=Payload(0.3)
+    ) - paper_arm.joint_torques(POS_45_45)
     at = np.arange(100, 1000, 50)
     tau[at] += spike * np.where(np.arange(at.size) % 2, -1.0, 1.0)[:, None]
-    est = OnlineEstimator(arm, noise_std=SIGMA)
+    est = OnlineEstimator(paper_arm, noise_std=SIGMA)
     estimates = feed(est, t, q, tau)
     for k in at:
         before, after = estimates[k - 1], estimates[k]
         assert "gated" in after.events
-        assert abs(after.mass - before.mass) < 0.01 * LOAD
+        np.testing.assert_array_equal(after.mass, before.mass)
+        np.testing.assert_array_equal(after.com, before.com)  # NaN == NaN here
     assert all("change" not in e.events for e in estimates)
     assert est.n_rejected >= at.size
 
 
-def test_a_slip_is_a_change_but_not_a_grasp(arm):
+def test_a_slip_is_a_change_but_not_a_grasp(paper_arm):
     # The object slides 3 cm along tool z, same mass: 16σ of torque on both
     # joints but none in τ1 − τ2, the only mass signal. The gate rejects it,
     # the run of rejections resets P (five in a row: 0.1 s), no mass event.
     parts = [
-        constant_run(arm, p, 100, s)
+        constant_run(paper_arm, p, 100, s)
         for p, s in ((Payload(LOAD), 1), (Payload(LOAD, (0, 0, -0.03)), 2))
     ]
-    est = OnlineEstimator(arm, noise_std=SIGMA)
+    est = OnlineEstimator(paper_arm, noise_std=SIGMA)
     estimates = feed(
         est,
         np.arange(200) * DT,
@@ -261,52 +268,59 @@ def _warm(arm, calibration=None, **kwargs):
     return est, feed(est, t, q, tau)[-1], float(t[-1]), tau[-1]
 
 
+#: [N·m] the load registers' full scale, 1023/1024 of each servo's stall torque
+SATURATION = [2.5 * 1023 / 1024, 1.8 * 1023 / 1024]
+
+
+def call(*args, **kwargs):
+    """OnlineEstimator.update's arguments, as (args, kwargs)."""
+    return args, kwargs
+
+
+#: A bad sample after the last good one at (t, tau), and the event it raises.
 BAD_UPDATES = {
-    "q NaN": (lambda t, tau: (t + DT, [np.nan, 0.7], tau), "nonfinite"),
-    "q inf": (lambda t, tau: (t + DT, [0.7, np.inf], tau), "nonfinite"),
-    "tau NaN": (lambda t, tau: (t + DT, POS_45_45, [np.nan, 0.3]), "nonfinite"),
-    "tau -inf": (lambda t, tau: (t + DT, POS_45_45, [0.3, -np.inf]), "nonfinite"),
-    "t NaN": (lambda t, tau: (np.nan, POS_45_45, tau), "nonfinite"),
-    "t backwards": (lambda t, tau: (t - DT, POS_45_45, tau), "time"),
-    "t repeated": (lambda t, tau: (t, POS_45_45, tau), "time"),
-    "missing joint": (lambda t, tau: (t + DT, POS_45_45[:1], tau), "malformed"),
-    "extra reading": (lambda t, tau: (t + DT, POS_45_45, [*tau, 0.1]), "malformed"),
-    "not a number": (lambda t, tau: (t + DT, ["a", "b"], tau), "malformed"),
+    "q NaN": (lambda t, tau: call(t + DT, [np.nan, 0.7], tau), "nonfinite"),
+    "q inf": (lambda t, tau: call(t + DT, [0.7, np.inf], tau), "nonfinite"),
+    "tau NaN": (lambda t, tau: call(t + DT, POS_45_45, [np.nan, 0.3]), "nonfinite"),
+    "tau -inf": (lambda t, tau: call(t + DT, POS_45_45, [0.3, -np.inf]), "nonfinite"),
+    "t NaN": (lambda t, tau: call(np.nan, POS_45_45, tau), "nonfinite"),
+    "v NaN": (
+        lambda t, tau: call(t + DT, POS_45_45, tau, v=[0.0, np.nan]),
+        "nonfinite",
+    ),
+    "a NaN": (
+        lambda t, tau: call(t + DT, POS_45_45, tau, a=[0.0, np.nan]),
+        "nonfinite",
+    ),
+    "t backwards": (lambda t, tau: call(t - DT, POS_45_45, tau), "time"),
+    "t repeated": (lambda t, tau: call(t, POS_45_45, tau), "time"),
+    "missing joint": (lambda t, tau: call(t + DT, POS_45_45[:1], tau), "malformed"),
+    "extra reading": (lambda t, tau: call(t + DT, POS_45_45, [*tau, 0.1]), "malformed"),
+    "not a number": (lambda t, tau: call(t + DT, ["a", "b"], tau), "malformed"),
+    "base a vector": (  # a raw base vector, not a BaseMotion
+        lambda t, tau: call(t + DT, POS_45_45, tau, base=HOVER),
+        "malformed",
+    ),
+    "saturated": (
+        lambda t, tau: call(t + DT, POS_45_45, [tau[0], SATURATION[1]]),
+        "saturated",
+    ),
 }
 
 
-@pytest.mark.parametrize("case", BAD_UPDATES, ids=list(BAD_UPDATES))
-def test_bad_update_leaves_the_estimate(arm, case):
-    make, name = BAD_UPDATES[case]
-    est, before, t, tau = _warm(arm)
-    after = est.update(*make(t, tau))
+@pytest.mark.parametrize("bad", BAD_UPDATES)
+def test_bad_update_leaves_the_estimate(paper_arm, bad):
+    make, name = BAD_UPDATES[bad]
+    # the register limits are declared where the sample reaches one
+    warm = {"saturation": SATURATION} if name == "saturated" else {}
+    est, before, t, tau = _warm(paper_arm, **warm)
+    args, kwargs = make(t, tau)
+    after = est.update(*args, **kwargs)
     assert_same_estimate(before, after)
     assert after.events == (name,)
     assert after.n_rejected == before.n_rejected + 1 and est.n_flagged == 1
     good = est.update(t + 2 * DT, POS_45_45, tau)  # and it carries on
     assert good.n_samples == before.n_samples + 1 and good.events == ()
-
-
-@pytest.mark.parametrize("where", ["v", "a"])
-def test_nonfinite_velocity_or_acceleration(arm, where):
-    est, before, t, tau = _warm(arm)
-    after = est.update(t + DT, POS_45_45, tau, **{where: [0.0, np.nan]})
-    assert_same_estimate(before, after)
-    assert after.events == ("nonfinite",) and est.n_flagged == 1
-
-
-def test_base_that_is_not_a_base_motion(arm):
-    est, before, t, tau = _warm(arm)
-    after = est.update(t + DT, POS_45_45, tau, base=HOVER)  # a vector, not one
-    assert_same_estimate(before, after)
-    assert after.events == ("malformed",) and est.n_flagged == 1
-
-
-def test_saturated_reading(arm):
-    est, before, t, tau = _warm(arm, saturation=[2.5 * 1023 / 1024, 1.8 * 1023 / 1024])
-    after = est.update(t + DT, POS_45_45, [tau[0], 1.8 * 1023 / 1024])
-    assert_same_estimate(before, after)
-    assert after.events == ("saturated",) and est.n_flagged == 1
 
 
 @pytest.mark.parametrize(
@@ -318,19 +332,16 @@ def test_saturated_reading(arm):
     ],
     ids=["quaternion NaN", "acceleration inf", "quaternion not unit"],
 )
-def test_bad_base_vector_in_the_function(arm, base, bit):
+def test_bad_base_vector_in_the_function(paper_arm, base, bit):
     # A BaseMotion cannot hold these: the FMU's raw input can. Friction is
     # declared so that C, q_ref and the draw's means are live and must stay.
-    est, before, t, tau = _warm(arm, with_friction(arm))
-    st = state_layout(arm.nq)
+    est, before, t, tau = _warm(paper_arm, with_friction(paper_arm))
+    st = state_layout(paper_arm.nq)
     assert np.abs(est.state[st.cross_covariance]).max() > 1e-5
     assert est.state[st.draw_samples] == 30
-    lay = input_layout(arm.nq)
-    x = np.zeros(lay.size)
-    x[lay.t], x[lay.q], x[lay.tau], x[lay.base] = t + DT, POS_45_45, tau, base
     state = est.state
-    state_next, out = (
-        np.asarray(r).ravel() for r in est.step_function(state, x, est.params)
+    state_next, out = raw_step(
+        est, state, raw_input(paper_arm.nq, t + DT, POS_45_45, tau, base)
     )
     expected = state.copy()
     expected[st.n_flagged] += 1
@@ -339,11 +350,11 @@ def test_bad_base_vector_in_the_function(arm, base, bit):
     np.testing.assert_array_equal(out[OUTPUT.theta], [before.mass, *before.com])
 
 
-def test_recording_saturated_samples_are_flagged(arm):
-    t, q, tau = constant_run(arm, Payload(LOAD), 40, seed=9)
+def test_recording_saturated_samples_are_flagged(paper_arm):
+    t, q, tau = constant_run(paper_arm, Payload(LOAD), 40, seed=9)
     saturated = np.zeros((40, 2), bool)
     saturated[25, 1] = True
-    estimates = OnlineEstimator(arm, noise_std=SIGMA).run(
+    estimates = OnlineEstimator(paper_arm, noise_std=SIGMA).run(
         Recording(t=t, q=q, tau=tau, saturated=saturated)
     )
     assert estimates[25].events == ("saturated",)
@@ -357,7 +368,7 @@ def test_recording_saturated_samples_are_flagged(arm):
     [(0.0, 0.0), (FRICTION, 0.0), (0.0, 1.0), (FRICTION, 1.0)],
     ids=["plain", "friction", "coulomb", "both"],
 )
-def test_class_equals_the_raw_function(arm, friction, coulomb):
+def test_class_equals_the_raw_function(paper_arm, friction, coulomb):
     # The wrapper adds no arithmetic: stepping the casadi Function by hand
     # (DM in, DM out) gives the very same numbers, bad samples included. The
     # arm moves (joint 1 up, joint 2 down, then back) in steps of 0.25°
@@ -376,27 +387,21 @@ def test_class_equals_the_raw_function(arm, friction, coulomb):
     load = [Payload(LOAD if k >= 30 else 0.0) for k in range(60)]
     tau = np.array(
         [
-            arm.joint_torques(qk, base=base, payload=p)
+            paper_arm.joint_torques(qk, base=base, payload=p)
             for qk, p in zip(q, load, strict=True)
         ]
     )
     tau += coulomb * COULOMB * d + rng.normal(0.0, SIGMA, (60, 2))
     t = np.arange(60) * DT
     q[10, 0], t[20] = np.nan, t[19]  # one non-finite, one repeated time
-    calibration = with_coulomb(arm, coulomb * COULOMB, friction)
-    est = OnlineEstimator(arm, calibration, noise_std=SIGMA)
+    calibration = with_coulomb(paper_arm, coulomb * COULOMB, friction)
+    est = OnlineEstimator(paper_arm, calibration, noise_std=SIGMA)
     fn, params = est.step_function, ca.DM(est.params)
-    state = ca.DM(initial_state(est.params, arm.nq))
-    lay, st = input_layout(arm.nq), state_layout(arm.nq)
+    state = ca.DM(initial_state(est.params, paper_arm.nq))
+    st = state_layout(paper_arm.nq)
     for k in range(len(t)):
         e = est.update(t[k], q[k], tau[k], base=base)
-        x = np.zeros(lay.size)
-        x[lay.t], x[lay.q], x[lay.tau], x[lay.base] = (
-            t[k],
-            q[k],
-            tau[k],
-            base.as_vector(),
-        )
+        x = raw_input(paper_arm.nq, t[k], q[k], tau[k], base.as_vector())
         state, out = fn(state, x, params)
         o = np.asarray(out).ravel()
         np.testing.assert_array_equal(np.asarray(state).ravel(), est.state)
@@ -410,35 +415,48 @@ def test_class_equals_the_raw_function(arm, friction, coulomb):
     assert est.n_flagged == 2 and est.estimate.extras["n_changes"] == 1
 
 
-def test_fallback_without_function_buffer_is_the_same(arm):
-    # CasADi builds without Function.buffer() evaluate through DM calls.
-    from estimator import online_estimator
-
-    est = OnlineEstimator(arm, noise_std=SIGMA)
-    args = (est.state, np.zeros(input_layout(arm.nq).size), np.array(est.params))
-    args[1][input_layout(arm.nq).base] = HOVER
-    size = state_layout(arm.nq).size
+def test_fallback_without_function_buffer_is_the_same(paper_arm):
+    # CasADi builds without Function.buffer() evaluate through DM calls. At
+    # POS(45, 45) holding the load the regressor is live and every step moves
+    # the state, so both paths do the filter's arithmetic (not zeros) over
+    # ten steps, each from the state the last one left, bit for bit as
+    # update's.
+    est = OnlineEstimator(paper_arm, noise_std=SIGMA)
+    reference = OnlineEstimator(paper_arm, noise_std=SIGMA)
+    state, x = est.state, np.zeros(input_layout(paper_arm.nq).size)
+    args = (state, x, np.array(est.params))
+    size = state_layout(paper_arm.nq).size
     fast = (np.zeros(size), np.zeros(OUTPUT.size))
     slow = (np.zeros(size), np.zeros(OUTPUT.size))
-    keep, evaluate = online_estimator._evaluator(est.step_function, args, fast)
-    _, evaluate_dm = online_estimator._evaluator(est.step_function, args, slow, False)
-    evaluate()
-    evaluate_dm()
+    keep, evaluate = _evaluator(est.step_function, args, fast)
+    _, evaluate_dm = _evaluator(est.step_function, args, slow, False)
     assert keep is not None
-    for a, b in zip(fast, slow, strict=True):
-        np.testing.assert_array_equal(a, b)
+    for k, (tk, qk, tauk) in enumerate(
+        zip(*constant_run(paper_arm, Payload(LOAD), 10, seed=6), strict=True)
+    ):
+        x[:] = raw_input(paper_arm.nq, tk, qk, tauk)  # in place: bound memory
+        evaluate()
+        evaluate_dm()
+        for a, b in zip(fast, slow, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=f"step {k}")
+        reference.update(tk, qk, tauk)
+        np.testing.assert_array_equal(fast[0], reference.state, err_msg=f"step {k}")
+        assert not np.array_equal(fast[0], state)
+        state[:] = fast[0]
 
 
-def test_run_equals_update(arm):
-    t, q, tau = constant_run(arm, Payload(LOAD), 50, seed=4)
-    by_run = OnlineEstimator(arm, noise_std=SIGMA).run(Recording(t=t, q=q, tau=tau))
-    by_update = feed(OnlineEstimator(arm, noise_std=SIGMA), t, q, tau)
+def test_run_equals_update(paper_arm):
+    t, q, tau = constant_run(paper_arm, Payload(LOAD), 50, seed=4)
+    by_run = OnlineEstimator(paper_arm, noise_std=SIGMA).run(
+        Recording(t=t, q=q, tau=tau)
+    )
+    by_update = feed(OnlineEstimator(paper_arm, noise_std=SIGMA), t, q, tau)
     for a, b in zip(by_run, by_update, strict=True):
         assert_same_estimate(a, b)
 
 
-def test_reset_forgets(arm):
-    est, _, _, tau = _warm(arm)
+def test_reset_forgets(paper_arm):
+    est, _, _, tau = _warm(paper_arm)
     est.reset()
     assert est.n_accepted == est.n_rejected == est.n_flagged == 0
     assert np.isnan(est.estimate.mass) and np.isnan(est.estimate.t)
@@ -449,14 +467,19 @@ def test_reset_forgets(arm):
 NOISE = 0.002  # [N·m] white torque noise of the friction tests, well under it
 
 
-def _assert_filter_state(state, st, nq, x, cov, cross, q_ref) -> None:
-    """The step function's state equals the numpy reference filter's."""
+def _assert_filter_state(state, st, nq, x, cov, cross, q_ref, cov_rtol=1e-8) -> None:
+    """The step function's state equals the numpy reference filter's.
+
+    Round-off only: the step forms P and C in Joseph form, the reference as
+    written, so they differ by float64 round-off over the tour's updates
+    (``cov_rtol``, the caller's, for P and C); q_ref is copied: exact.
+    """
     np.testing.assert_allclose(state[st.pi], x, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(
-        state[st.covariance].reshape(4, 4), cov, rtol=1e-8, atol=1e-15
+        state[st.covariance].reshape(4, 4), cov, rtol=cov_rtol, atol=1e-15
     )
     np.testing.assert_allclose(
-        state[st.cross_covariance].reshape(4, nq), cross, rtol=1e-8, atol=1e-15
+        state[st.cross_covariance].reshape(4, nq), cross, rtol=cov_rtol, atol=1e-15
     )
     np.testing.assert_array_equal(state[st.q_ref], q_ref)
 
@@ -532,33 +555,31 @@ def pose_tour(arm, seed, friction=FRICTION):
     return np.arange(len(q)) * DT, q, tau + draws + rng.normal(0.0, NOISE, tau.shape)
 
 
-def test_friction_zero_is_a_plain_kalman_filter(arm):
+def test_friction_zero_is_a_plain_kalman_filter(paper_arm):
     # No band: B = 0, so C stays 0 and the consider equations are the plain
     # filter's; 1e-9 relative is far above the round-off of 13 updates, far
     # below any difference in the equations.
-    t, q, tau = pose_tour(arm, seed=1, friction=0.0)
-    est = OnlineEstimator(arm, noise_std=NOISE)
+    t, q, tau = pose_tour(paper_arm, seed=1, friction=0.0)
+    est = OnlineEstimator(paper_arm, noise_std=NOISE)
     reference = numpy_filter(
-        arm, est.params, zip(t, q, tau, strict=True), consider=False
+        paper_arm, est.params, zip(t, q, tau, strict=True), consider=False
     )
-    st = state_layout(arm.nq)
-    for k, (x, cov, _, _) in enumerate(reference):
+    st = state_layout(paper_arm.nq)
+    for k, (x, cov, cross, q_ref) in enumerate(reference):
         assert est.update(t[k], q[k], tau[k]).events == ()
-        np.testing.assert_allclose(est.state[st.pi], x, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(
-            est.state[st.covariance].reshape(4, 4), cov, rtol=1e-9, atol=1e-15
-        )
-        assert not est.state[st.cross_covariance].any()
+        state = est.state
+        _assert_filter_state(state, st, paper_arm.nq, x, cov, cross, q_ref, 1e-9)
+        assert not state[st.cross_covariance].any()  # exactly: B = 0
 
 
-def test_consider_update_is_the_schmidt_kalman_filter(arm):
+def test_consider_update_is_the_schmidt_kalman_filter(paper_arm):
     # With the band declared the step equals the Schmidt–Kalman equations
     # in numpy: C kept through the 0.5° nudge (< 0.02 rad), zeroed at each
     # new pose; a flagged sample in between changes none of it.
-    t, q, tau = pose_tour(arm, seed=2)
-    est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
-    reference = numpy_filter(arm, est.params, zip(t, q, tau, strict=True))
-    st = state_layout(arm.nq)
+    t, q, tau = pose_tour(paper_arm, seed=2)
+    est = OnlineEstimator(paper_arm, with_friction(paper_arm), noise_std=NOISE)
+    reference = numpy_filter(paper_arm, est.params, zip(t, q, tau, strict=True))
+    st = state_layout(paper_arm.nq)
     for k, (x, cov, cross, q_ref) in enumerate(reference):
         if k == 6:
             before = est.state
@@ -573,12 +594,12 @@ def test_consider_update_is_the_schmidt_kalman_filter(arm):
             )
         assert est.update(t[k], q[k], tau[k]).events == ()
         state = est.state
-        _assert_filter_state(state, st, arm.nq, x, cov, cross, q_ref)
+        _assert_filter_state(state, st, paper_arm.nq, x, cov, cross, q_ref)
     assert np.abs(reference[4][2]).max() > 1e-4  # the nudge kept C
     np.testing.assert_array_equal(reference[4][3], q[0])
 
 
-def test_friction_bias_is_covered_at_one_pose(arm):
+def test_friction_bias_is_covered_at_one_pose(paper_arm):
     # POS(45, 45) with 0.8 × the band stuck on joint 1 for 10 s. Treated as
     # white noise (the old filter) the error was +47 g at a reported 2.8 g.
     # The floor is checked, not a plateau ratio, because it is exact: with
@@ -589,13 +610,13 @@ def test_friction_bias_is_covered_at_one_pose(arm):
     # The filter may exceed it only by the random walk's 10 s and by the
     # noise of 500 samples: 2 %.
     rng = np.random.default_rng(8)
-    tau = arm.joint_torques(POS_45_45, payload=Payload(LOAD))
+    tau = paper_arm.joint_torques(POS_45_45, payload=Payload(LOAD))
     tau = tau + [0.8 * FRICTION, 0.0] + rng.normal(0.0, NOISE, (500, 2))
-    est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
+    est = OnlineEstimator(paper_arm, with_friction(paper_arm), noise_std=NOISE)
     estimates = [est.update(k * DT, POS_45_45, tau[k]) for k in range(500)]
     last = estimates[-1]
     assert abs(last.mass - LOAD) <= 3.0 * last.mass_std
-    h = arm.payload_regressor(POS_45_45)[:, :4]
+    h = paper_arm.payload_regressor(POS_45_45)[:, :4]
     p0 = np.diag(np.array(est.tuning.prior_std) ** 2)
     bias = np.eye(2) * FRICTION**2 / 3.0
     floor = p0 - p0 @ h.T @ np.linalg.solve(h @ p0 @ h.T + bias, h @ p0)
@@ -606,7 +627,7 @@ def test_friction_bias_is_covered_at_one_pose(arm):
 
 
 @pytest.mark.slow
-def test_friction_averages_out_over_poses(arm):
+def test_friction_averages_out_over_poses(paper_arm):
     # Four rounds of (45,45) → (30,60) → (60,10), 50 samples each, the stuck
     # value a fresh uniform draw in the band at each visit. P does not depend
     # on the data (bar gating), so the std must fall visit after visit in
@@ -616,16 +637,24 @@ def test_friction_averages_out_over_poses(arm):
     # and [0.8, 1.2] is ±4 of it; the top is 1.25 because the random walk
     # Q makes P a little conservative on purpose (the truth does not drift).
     # No run may raise a change: the bias jumps at every visit.
+    # The std's fall over the tour is deterministic, not a statistic (P
+    # does not depend on the data). The optimum is computed here on its own:
+    # the information of the prior and of each visit's mean reading,
+    # H π4 + b + ē with covariance B + R/50. An honest P cannot be below it,
+    # and Q and the consider form (the bias is not estimated) keep the
+    # filter's above it. Twelve independent draws bring the optimum to
+    # about 1/√12 = 0.29 of one visit's std; the filter must reach 0.35, a
+    # design margin of 1.2 × 1/√12 (a choice, not a derived tolerance).
     payload = Payload(LOAD, (0.01, 0.0, -0.02))
     poses = np.radians([(45, 45), (30, 60), (60, 10)])
-    clean = [arm.joint_torques(qk, payload=payload) for qk in poses]
+    clean = [paper_arm.joint_torques(qk, payload=payload) for qk in poses]
     visits, per_visit, runs = 12, 50, 200
     errors, stds, history = [], [], []
     for run in range(runs):
         rng = np.random.default_rng([3, run])
         draws = rng.uniform(-FRICTION, FRICTION, (visits, 2))
         noise = rng.normal(0.0, NOISE, (visits, per_visit, 2))
-        est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
+        est = OnlineEstimator(paper_arm, with_friction(paper_arm), noise_std=NOISE)
         ends = []
         for v in range(visits):
             for k in range(per_visit):
@@ -637,13 +666,22 @@ def test_friction_averages_out_over_poses(arm):
         stds.append(e.mass_std)
         history.append(ends)
     assert (np.diff(history, axis=1) < 0).all()
+    information = np.linalg.inv(np.diag(np.array(est.tuning.prior_std) ** 2))
+    visit_cov = np.eye(2) * (FRICTION**2 / 3 + NOISE**2 / per_visit)
+    optimum = []
+    for v in range(visits):
+        h = paper_arm.payload_regressor(poses[v % 3])[:, :4]
+        information = information + h.T @ np.linalg.solve(visit_cov, h)
+        optimum.append(math.sqrt(np.linalg.inv(information)[0, 0]))
+    assert (np.array(history) >= optimum).all()
+    assert optimum[-1] < 0.35 * optimum[0]  # the margin holds for the optimum
     assert np.mean(stds) < 0.35 * np.mean(history, axis=0)[0]  # vs one pose
     spread = np.std(errors, ddof=1)
     assert 0.8 <= np.mean(stds) / spread <= 1.25
     assert abs(np.mean(errors)) < 4.0 * spread / math.sqrt(runs)
 
 
-def test_friction_grasp_release_and_no_false_alarm(arm):
+def test_friction_grasp_release_and_no_false_alarm(paper_arm):
     # The band declared and a reading stuck in it: the grasp and release are
     # still found within 0.2 s (a 0.273 kg step is ~8× the band in τ1 − τ2),
     # and a minute holding still, on a hovering or a swaying base, raises
@@ -652,22 +690,23 @@ def test_friction_grasp_release_and_no_false_alarm(arm):
     # sway), not the stuck bias again.
     stuck = np.array([0.02, -0.01])  # [N·m], inside ±0.03
     parts = [
-        constant_run(arm, Payload(m), 100, s) for m, s in ((0, 1), (LOAD, 2), (0, 3))
+        constant_run(paper_arm, Payload(m), 100, s)
+        for m, s in ((0, 1), (LOAD, 2), (0, 3))
     ]
     t, q = np.arange(300) * DT, np.vstack([p[1] for p in parts])
     tau = np.vstack([p[2] for p in parts]) + stuck
-    est = OnlineEstimator(arm, with_friction(arm), noise_std=SIGMA)
-    st, lay = state_layout(arm.nq), param_layout(arm.nq)
+    est = OnlineEstimator(paper_arm, with_friction(paper_arm), noise_std=SIGMA)
+    st, lay = state_layout(paper_arm.nq), param_layout(paper_arm.nq)
     changes = []
     for k in range(300):
         e = est.update(t[k], q[k], tau[k])
         if "change" in e.events:
             # reset to P0 with C ← 0, then this sample: C = −K0 B exactly
-            h = arm.payload_regressor(q[k])[:, :4]
+            h = paper_arm.payload_regressor(q[k])[:, :4]
             p0 = np.diag(est.params[lay.prior_std] ** 2)
             bias = np.diag(est.params[lay.friction] ** 2 / 3)
             s = h @ p0 @ h.T + bias + np.diag(est.params[lay.noise_std] ** 2)
-            cross = est.state[st.cross_covariance].reshape(4, arm.nq)
+            cross = est.state[st.cross_covariance].reshape(4, paper_arm.nq)
             np.testing.assert_allclose(
                 cross, -p0 @ h.T @ np.linalg.solve(s, bias), rtol=1e-9, atol=1e-15
             )
@@ -679,10 +718,10 @@ def test_friction_grasp_release_and_no_false_alarm(arm):
     assert "release" in changes[1][1] and 4.0 < changes[1][0] <= 4.2
     rng = np.random.default_rng(7)
     for sway in (0.0, 0.1):  # [rad] amplitude of a 0.3 Hz pitch sway
-        est = OnlineEstimator(arm, with_friction(arm), noise_std=NOISE)
+        est = OnlineEstimator(paper_arm, with_friction(paper_arm), noise_std=NOISE)
         for k in range(3000):
             base = BaseMotion.tilted(0.5 * sway, sway * math.sin(2.0 * k * DT))
-            tau = arm.joint_torques(POS_45_45, base=base, payload=Payload(LOAD))
+            tau = paper_arm.joint_torques(POS_45_45, base=base, payload=Payload(LOAD))
             tau = tau + stuck + rng.normal(0.0, NOISE, 2)
             e = est.update(k * DT, POS_45_45, tau, base=base)
             assert "change" not in e.events
@@ -721,7 +760,7 @@ def approach(arm, sides, n_hold=250, seed=0):
 @pytest.mark.parametrize(
     "sides", [(1, 1), (-1, -1), (1, -1)], ids=["from below", "from above", "mixed"]
 )
-def test_direction_term_removes_the_coulomb_bias(arm, sides):
+def test_direction_term_removes_the_coulomb_bias(paper_arm, sides):
     # At POS(45, 45) H's mass column is g·(lever1, lever2) = (1.54, 1.03)
     # m/s² and m·cz's is −g on both joints: an equal offset on both is all
     # m·cz, the mass sees (d1·F1 − d2·F2) / 0.51 m/s², 11.6 g for the
@@ -732,33 +771,35 @@ def test_direction_term_removes_the_coulomb_bias(arm, sides):
     # first two samples of the creeping approach are read without the term,
     # so the samples after them may be gated, even reset the covariance,
     # before the pose's samples take over.)
-    t, q, tau = approach(arm, sides)
+    t, q, tau = approach(paper_arm, sides)
     d, _ = motion_signs(q)
     assert not d[:2].any() and (d[2:] == sides).all()
-    est = OnlineEstimator(arm, with_coulomb(arm), noise_std=SIGMA)
+    est = OnlineEstimator(paper_arm, with_coulomb(paper_arm), noise_std=SIGMA)
     fixed = feed(est, t, q, tau)[-1]
-    biased = feed(OnlineEstimator(arm, noise_std=SIGMA), t, q, tau)[-1]
-    h = arm.payload_regressor(POS_45_45)[:, [0, 3]]  # m and m·cz
+    biased = feed(OnlineEstimator(paper_arm, noise_std=SIGMA), t, q, tau)[-1]
+    h = paper_arm.payload_regressor(POS_45_45)[:, [0, 3]]  # m and m·cz
     bias = np.linalg.solve(h, np.multiply(sides, COULOMB))[0]  # [kg]
     assert abs(fixed.mass - LOAD) <= 3.0 * fixed.mass_std
     assert abs(fixed.com[2]) <= 3.0 * fixed.com_std[2]  # the truth: cz = 0
     assert abs(bias) > 8.0 * fixed.mass_std
     assert abs(biased.mass - LOAD - bias) <= 3.0 * biased.mass_std
-    st = state_layout(arm.nq)
+    st = state_layout(paper_arm.nq)
     assert est.state[st.last_motion].tolist() == list(sides)
     np.testing.assert_array_equal(est.state[st.q_last], POS_45_45)
 
 
-def test_without_coulomb_the_motion_history_changes_nothing(arm):
+def test_without_coulomb_the_motion_history_changes_nothing(paper_arm):
     # Two arms at the same pose that differ only in how they came to it
     # (from below, above, mixed, not at all: the state's d) give the same
     # estimates, bit for bit, with coulomb 0 (the direction term is an exact
     # zero) and different ones with it. The band is declared, so C and the
     # draw's means are live too.
-    t, q, tau = constant_run(arm, Payload(LOAD), 80, seed=12)
-    st, lay = state_layout(arm.nq), input_layout(arm.nq)
+    t, q, tau = constant_run(paper_arm, Payload(LOAD), 80, seed=12)
+    st = state_layout(paper_arm.nq)
     for coulomb, same in ((0.0, True), (1.0, False)):
-        est = OnlineEstimator(arm, with_coulomb(arm, coulomb * COULOMB, FRICTION))
+        est = OnlineEstimator(
+            paper_arm, with_coulomb(paper_arm, coulomb * COULOMB, FRICTION)
+        )
         feed(est, t[:40], q[:40], tau[:40])
         runs = []
         for d in ([0, 0], [1, 1], [-1, -1], [1, -1]):
@@ -766,12 +807,8 @@ def test_without_coulomb_the_motion_history_changes_nothing(arm):
             state[st.last_motion] = d
             outputs = []
             for k in range(40, 80):
-                x = np.zeros(lay.size)
-                x[lay.t], x[lay.q], x[lay.tau], x[lay.base] = t[k], q[k], tau[k], HOVER
-                state, out = (
-                    np.asarray(r).ravel()
-                    for r in est.step_function(state, x, est.params)
-                )
+                x = raw_input(paper_arm.nq, t[k], q[k], tau[k])
+                state, out = raw_step(est, state, x)
                 outputs.append(out)
             assert state[st.last_motion].tolist() == d  # no motion: d kept
             state[st.last_motion] = 0
@@ -786,41 +823,44 @@ def test_without_coulomb_the_motion_history_changes_nothing(arm):
                 )
 
 
-def test_direction_term_in_the_consider_update(arm):
+def test_direction_term_in_the_consider_update(paper_arm):
     # The tour nudges joint 1 alone (0.25° up: under motion_threshold, d = 0
     # and q_last kept; 0.25° more: d = (+1, 0)), then goes to (30, 60)
     # (d = (−1, +1)) and (60, 10) (d = (+1, −1)); the readings carry d·F_c
     # besides the band's draws. The step equals the Schmidt–Kalman equations
     # in numpy on y = τ_cal − d·coulomb − τ_arm, with d updated before it is
     # used, and keeps d and q_last as motion_signs says.
-    t, q, tau = pose_tour(arm, seed=4)
+    t, q, tau = pose_tour(paper_arm, seed=4)
     d, q_last = motion_signs(q)
     assert d[[3, 4, 5, 9]].tolist() == [[0, 0], [1, 0], [-1, 1], [1, -1]]
     np.testing.assert_array_equal(q_last[3], q[0])  # the first 0.25°: no motion
     tau = tau + d * COULOMB
-    est = OnlineEstimator(arm, with_coulomb(arm, friction=FRICTION), noise_std=NOISE)
-    reference = numpy_filter(arm, est.params, zip(t, q, tau, strict=True))
-    st = state_layout(arm.nq)
+    est = OnlineEstimator(
+        paper_arm, with_coulomb(paper_arm, friction=FRICTION), noise_std=NOISE
+    )
+    reference = numpy_filter(paper_arm, est.params, zip(t, q, tau, strict=True))
+    st = state_layout(paper_arm.nq)
     for k, (x, cov, cross, q_ref) in enumerate(reference):
         assert est.update(t[k], q[k], tau[k]).events == ()
         state = est.state
-        _assert_filter_state(state, st, arm.nq, x, cov, cross, q_ref)
+        _assert_filter_state(state, st, paper_arm.nq, x, cov, cross, q_ref)
         np.testing.assert_array_equal(state[st.q_last], q_last[k])
         np.testing.assert_array_equal(state[st.last_motion], d[k])
 
 
-def test_bad_samples_leave_the_motion_state(arm):
+def test_bad_samples_leave_the_motion_state(paper_arm):
     # After an approach from below (d = +1) every kind of bad sample comes
     # with q 0.01 rad lower (over the 0.006 rad motion_threshold from
     # q_last, the pose), a motion down were it used: none may touch d or
     # q_last (nor anything else but n_flagged). A good sample there then
     # flips d; a gated one (a torque spike) still counts its motion, since
     # its q is sound and only its torque is the outlier.
-    t, q, tau = approach(arm, (1, 1), n_hold=30)
-    limit = [2.5 * 1023 / 1024, 1.8 * 1023 / 1024]
-    est = OnlineEstimator(arm, with_coulomb(arm), noise_std=SIGMA, saturation=limit)
+    t, q, tau = approach(paper_arm, (1, 1), n_hold=30)
+    est = OnlineEstimator(
+        paper_arm, with_coulomb(paper_arm), noise_std=SIGMA, saturation=SATURATION
+    )
     feed(est, t, q, tau)
-    st, lay = state_layout(arm.nq), input_layout(arm.nq)
+    st = state_layout(paper_arm.nq)
     assert est.state[st.last_motion].tolist() == [1, 1]
     t_end, lower, tau_end = t[-1], POS_45_45 - 0.01, tau[-1]
     bad = {
@@ -828,7 +868,7 @@ def test_bad_samples_leave_the_motion_state(arm):
         "nonfinite q": (t_end + DT, [np.nan, lower[1]], tau_end),
         "repeated time": (t_end, lower, tau_end),
         "time backwards": (t_end - DT, lower, tau_end),
-        "saturated": (t_end + DT, lower, [tau_end[0], limit[1]]),
+        "saturated": (t_end + DT, lower, [tau_end[0], SATURATION[1]]),
         "malformed": (t_end + DT, lower[:1], tau_end),
     }
     for case, sample in bad.items():
@@ -837,24 +877,22 @@ def test_bad_samples_leave_the_motion_state(arm):
         expected = before.copy()
         expected[st.n_flagged] += 1
         np.testing.assert_array_equal(est.state, expected, err_msg=case)
-    x = np.zeros(lay.size)  # and a base quaternion off unit norm, raw
-    x[lay.t], x[lay.q], x[lay.tau] = t_end + DT, lower, tau_end
-    x[lay.base] = [0.0, 0.0, 0.0, 0.5, *HOVER[4:]]
-    state_next, _ = est.step_function(est.state, x, est.params)
-    state_next = np.asarray(state_next).ravel()
+    off_unit = [0.0, 0.0, 0.0, 0.5, *HOVER[4:]]  # and a base quaternion, raw
+    x = raw_input(paper_arm.nq, t_end + DT, lower, tau_end, off_unit)
+    state_next, _ = raw_step(est, est.state, x)
     np.testing.assert_array_equal(state_next[st.last_motion], [1, 1])
     np.testing.assert_array_equal(state_next[st.q_last], POS_45_45)
-    reading = arm.joint_torques(lower, payload=Payload(LOAD)) - COULOMB
+    reading = paper_arm.joint_torques(lower, payload=Payload(LOAD)) - COULOMB
     assert est.update(t_end + DT, lower, reading).events == ()
     assert est.state[st.last_motion].tolist() == [-1, -1]
     np.testing.assert_array_equal(est.state[st.q_last], lower)
-    spike = arm.joint_torques(POS_45_45, payload=Payload(LOAD + 0.3)) + COULOMB
+    spike = paper_arm.joint_torques(POS_45_45, payload=Payload(LOAD + 0.3)) + COULOMB
     assert "gated" in est.update(t_end + 2 * DT, POS_45_45, spike).events
     assert est.state[st.last_motion].tolist() == [1, 1]
     np.testing.assert_array_equal(est.state[st.q_last], POS_45_45)
 
 
-def test_motion_threshold(arm):
+def test_motion_threshold(paper_arm):
     # A Schmitt trigger: q_last is where d was last set, and only a travel
     # of more than motion_threshold from it is a motion. With the knob at
     # 0.01 rad (not the default 6 mrad, so that it is seen to be used): the
@@ -865,13 +903,13 @@ def test_motion_threshold(arm):
     # compared sample to sample) never changes d, nor q_last. The knob must
     # be > 0.
     est = OnlineEstimator(
-        arm, with_coulomb(arm), noise_std=SIGMA, motion_threshold=0.01
+        paper_arm, with_coulomb(paper_arm), noise_std=SIGMA, motion_threshold=0.01
     )
-    assert est.params[param_layout(arm.nq).motion_threshold] == 0.01
-    st, sign = state_layout(arm.nq), np.array([1.0, -1.0])
+    assert est.params[param_layout(paper_arm.nq).motion_threshold] == 0.01
+    st, sign = state_layout(paper_arm.nq), np.array([1.0, -1.0])
 
     def update(k, q):
-        est.update(k * DT, q, arm.joint_torques(q, payload=Payload(LOAD)))
+        est.update(k * DT, q, paper_arm.joint_torques(q, payload=Payload(LOAD)))
         return est.state[st.last_motion].tolist(), est.state[st.q_last]
 
     assert update(0, POS_45_45)[0] == [0, 0]
@@ -888,7 +926,7 @@ def test_motion_threshold(arm):
         assert d == [1, -1]
         np.testing.assert_array_equal(q_last, moved)
     with pytest.raises(InvalidInput):  # (d)
-        OnlineEstimator(arm, motion_threshold=0.0)
+        OnlineEstimator(paper_arm, motion_threshold=0.0)
 
 
 def test_layouts_grow_with_the_joints():
@@ -905,26 +943,39 @@ def test_layouts_grow_with_the_joints():
 
 
 # ----------------------------------------------------------- noise, gate
-def test_gate_is_chi2_at_three_sigma(arm):
+#: χ² quantiles at 0.9973 for dof = 1 … 7: scipy's values
+#: (``scipy.stats.chi2.ppf(0.9973, dof)``, scipy 1.17.1), written out
+#: because scipy is not a dependency. The bisection runs to machine
+#: precision; 1e-9 relative leaves room for the round-off of the
+#: closed-form survival function it inverts.
+CHI2_9973 = (
+    8.999861956749672,  # scipy's value, dof 1
+    11.82900701194368,  # scipy's value, dof 2
+    14.1562525005409,  # scipy's value, dof 3
+    16.251171152210564,  # scipy's value, dof 4
+    18.205136741736066,  # scipy's value, dof 5
+    20.061901972375512,  # scipy's value, dof 6
+    21.84639107125362,  # scipy's value, dof 7
+)
+
+
+def test_gate_is_chi2_at_three_sigma(paper_arm):
     assert chi2_quantile(2, 0.9973) == pytest.approx(-2 * math.log(0.0027), rel=1e-12)
-    est = OnlineEstimator(arm)
-    gate = est.params[param_layout(arm.nq).gate]
+    est = OnlineEstimator(paper_arm)
+    gate = est.params[param_layout(paper_arm.nq).gate]
     assert gate == pytest.approx(11.83, abs=5e-3)
-    stats = pytest.importorskip("scipy.stats")
-    for dof in range(1, 8):
-        assert chi2_quantile(dof, 0.9973) == pytest.approx(
-            stats.chi2.ppf(0.9973, dof), rel=1e-9
-        )
+    for dof, reference in enumerate(CHI2_9973, start=1):
+        assert chi2_quantile(dof, 0.9973) == pytest.approx(reference, rel=1e-9)
 
 
-def test_bad_configuration_raises(arm):
+def test_bad_configuration_raises(paper_arm):
     with pytest.raises(InvalidInput):
-        OnlineEstimator(arm, {"elbow": ServoCalibration()})
+        OnlineEstimator(paper_arm, {"elbow": ServoCalibration()})
     with pytest.raises(InvalidInput):
-        OnlineEstimator(arm, noise_std=0.0)
+        OnlineEstimator(paper_arm, noise_std=0.0)
     with pytest.raises(InvalidInput):
-        OnlineEstimator(arm, saturation=[1.0])
+        OnlineEstimator(paper_arm, saturation=[1.0])
     with pytest.raises(InvalidInput):
-        OnlineEstimator(arm, valid_std=-1.0)
+        OnlineEstimator(paper_arm, valid_std=-1.0)
     with pytest.raises(TypeError):
-        OnlineEstimator(arm, no_such_knob=1.0)
+        OnlineEstimator(paper_arm, no_such_knob=1.0)

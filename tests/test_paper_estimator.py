@@ -8,9 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from dynamics.servo import AX18A, MX28
-from estimator.paper_estimator import PaperEstimator
-from estimator.recording import Recording
+from dynamics import AX18A, MX28
+from estimator import PaperEstimator, Recording
 
 WINDOWS = (10, 20, 30)
 

@@ -8,22 +8,18 @@ import subprocess
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import CASES, random_base, random_payload
+from model_cases import CASES, random_payload, random_state
 
-from dynamics import BaseMotion, Payload
+from dynamics import ArmModel, BaseMotion, Payload
 
 TOL = 1e-10  # exact algorithms in float64: round-off only
-
-
-def _state(rng, arm):
-    return (*(rng.normal(size=arm.nq) for _ in range(3)), random_base(rng))
 
 
 def test_payload_torque_is_regressor_times_parameters(case):
     rng = np.random.default_rng(11)
     arm = case.arm()
     for _ in range(20):
-        q, v, a, base = _state(rng, arm)
+        q, v, a, base = random_state(rng, arm)
         payload = random_payload(rng)
         pi = payload.dynamic_parameters()
         diff = arm.joint_torques(q, v, a, base, payload) - arm.joint_torques(
@@ -60,7 +56,7 @@ def test_casadi_twin_equals_pinocchio(case):
     arm = case.arm()
     twin = arm.casadi_twin()
     for _ in range(20):
-        q, v, a, base = _state(rng, arm)
+        q, v, a, base = random_state(rng, arm)
         payload = random_payload(rng)
         tau, wrench = twin.torques(
             q, v, a, base.as_vector(), payload.dynamic_parameters()
@@ -89,19 +85,16 @@ def test_casadi_twin_equals_pinocchio(case):
         )
 
 
-def test_twin_convenience_methods_default_to_hover():
-    from dynamics import ArmModel
-
-    arm = ArmModel.from_urdf()
-    twin = arm.casadi_twin()
+def test_twin_convenience_methods_default_to_hover(paper_arm):
+    twin = paper_arm.casadi_twin()
     q = np.radians([45, 45])
     np.testing.assert_allclose(
         twin.joint_torques(q, payload=Payload(0.273)),
-        arm.joint_torques(q, payload=Payload(0.273)),
+        paper_arm.joint_torques(q, payload=Payload(0.273)),
         atol=TOL,
     )
     np.testing.assert_allclose(
-        twin.payload_regressor(q), arm.payload_regressor(q), atol=TOL
+        twin.payload_regressor(q), paper_arm.payload_regressor(q), atol=TOL
     )
 
 
@@ -132,7 +125,7 @@ def test_generated_c_compiles_and_matches(tmp_path, case_id):
     regressor = ca.external("skyscale_regressor", str(library))
     rng = np.random.default_rng(13)
     for _ in range(10):
-        q, v, a, base = _state(rng, arm)
+        q, v, a, base = random_state(rng, arm)
         payload = random_payload(rng)
         tau, wrench = torques(q, v, a, base.as_vector(), payload.dynamic_parameters())
         np.testing.assert_allclose(
@@ -149,28 +142,23 @@ def test_generated_c_compiles_and_matches(tmp_path, case_id):
         )
 
 
-def test_twin_normalises_its_quaternion():
-    from dynamics import ArmModel
-
-    arm = ArmModel.from_urdf()
-    twin = arm.casadi_twin()
+def test_twin_normalises_its_quaternion(paper_arm):
+    twin = paper_arm.casadi_twin()
     base = BaseMotion.tilted(0.2, -0.1)
     q = np.radians([30, 40])
     scaled = base.as_vector()
     scaled[:4] *= 3.0
     tau, _ = twin.torques(q, np.zeros(2), np.zeros(2), scaled, np.zeros(10))
     np.testing.assert_allclose(
-        np.asarray(tau).ravel(), arm.joint_torques(q, base=base), atol=TOL
+        np.asarray(tau).ravel(), paper_arm.joint_torques(q, base=base), atol=TOL
     )
 
 
-def test_armature_adds_rotor_torque_and_the_twin_follows():
-    from dynamics import ArmModel
-
+def test_armature_adds_rotor_torque_and_the_twin_follows(paper_arm):
     rotor = np.array([0.0037, 0.0032])  # [kg·m²], N² J of the paper's servos
-    plain, geared = ArmModel.from_urdf(), ArmModel.from_urdf(armature=rotor)
+    plain, geared = paper_arm, ArmModel.from_urdf(armature=rotor)
     rng = np.random.default_rng(14)
-    q, v, a, base = _state(rng, plain)
+    q, v, a, base = random_state(rng, plain)
     np.testing.assert_allclose(
         geared.joint_torques(q, v, a, base) - plain.joint_torques(q, v, a, base),
         rotor * a,

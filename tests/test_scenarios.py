@@ -6,15 +6,21 @@ import numpy as np
 import pytest
 import yaml
 
-from cosim.exceptions import ScenarioError
-from cosim.scenario import BaseOscillation, BaseTilt, Scenario, Stage
-from cosim.scenario_file import (
+from cosim import (
+    PAPER_SERIES,
+    BaseOscillation,
+    BaseTilt,
+    Scenario,
+    ScenarioError,
+    Stage,
     load_scenario,
+    paper_series,
     save_scenario,
-    scenario_from_dict,
-    scenario_to_dict,
+    series_a,
+    series_b,
+    series_c,
 )
-from cosim.scenarios import PAPER_SERIES, paper_series, series_a, series_b, series_c
+from cosim.scenario_file import scenario_from_dict, scenario_to_dict
 
 EXAMPLE = """\
 name: my run
@@ -156,6 +162,7 @@ def test_series_errors_name_the_field(call, field, value):
     ("call", "field", "value"),
     [
         (lambda: Stage("s", 1.0, (0, 0), payload_mass=-0.1), "payload_mass", -0.1),
+        (lambda: Stage("s", 0.0, (0, 0)), "duration", 0.0),
         (lambda: BaseOscillation("vertical", 0.05, 0.0), "base.frequency", 0.0),
         (lambda: BaseOscillation("vertical", 0.05, -2.0), "base.frequency", -2.0),
         (lambda: Scenario("s", (Stage("s", 1.0, (0, 0)),), rate=0.0), "rate", 0.0),

@@ -9,15 +9,8 @@ import re
 import numpy as np
 import pytest
 
-from dynamics.exceptions import InvalidInput, ServoRangeError
-from dynamics.servo import (
-    AX18A,
-    MX28,
-    SERVOS,
-    ServoCalibration,
-    load_calibration,
-    save_calibration,
-)
+from dynamics import AX18A, MX28, InvalidInput, ServoCalibration, ServoRangeError
+from dynamics.servo import SERVOS, load_calibration, save_calibration
 
 BOTH = pytest.mark.parametrize("servo", [MX28, AX18A], ids=lambda s: s.name)
 

@@ -16,16 +16,11 @@ from cosim import (
 )
 from cosim.evaluation import measurement_noise
 from cosim.friction import friction_step
-from dynamics import AX18A, MX28, ArmModel, Payload
+from dynamics import AX18A, MX28, Payload
 
 
 @pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_urdf()
-
-
-@pytest.fixture(scope="module")
-def held(arm):
+def held(paper_arm):
     """Three poses held 3 s each with loads, no sensor noise."""
     quiet = (mx28(load_noise=0.0), ax18a(load_noise=0.0))
     stages = (
@@ -34,10 +29,10 @@ def held(arm):
         Stage("c", 3.0, (30, 60), 0.2, (0.0, 0.0, -0.01)),
     )
     scenario = Scenario("held", stages)
-    return scenario, simulate(scenario, arm, quiet, seed=3), quiet
+    return scenario, simulate(scenario, paper_arm, quiet, seed=3), quiet
 
 
-def test_plant_at_rest_matches_the_model_within_the_friction_band(arm, held):
+def test_plant_at_rest_matches_the_model_within_the_friction_band(paper_arm, held):
     scenario, rec, servos = held
     # at rest: stuck by friction (an AX-18A with little load may hunt instead)
     settled = rec.t >= scenario.starts[rec.truth["stage"].astype(int)] + 1.5
@@ -47,17 +42,20 @@ def test_plant_at_rest_matches_the_model_within_the_friction_band(arm, held):
     for k in np.flatnonzero(settled):
         stage = scenario.stages[int(rec.truth["stage"][k])]
         payload = Payload(stage.payload_mass, stage.payload_com)
-        model = arm.joint_torques(rec.truth["q"][k], payload=payload)
-        # at rest Drake's applied torque is exactly the static load ...
-        np.testing.assert_allclose(rec.truth["tau"][k], model, atol=1e-6)
+        model = paper_arm.joint_torques(rec.truth["q"][k], payload=payload)
+        # at rest Drake's applied torque is exactly the static load: the same
+        # rigid-body statics in float64, so round-off of O(1 N·m) torques only
+        np.testing.assert_allclose(rec.truth["tau"][k], model, rtol=0, atol=1e-12)
     # ... and the motor's share of it lies within the stiction band, seen
-    # through the load register (quantised to one unit of duty)
+    # through the load register: it holds the nearest integer to duty +
+    # load_offset (round to nearest), so the duty read back is within half a
+    # unit of the motor's
     torque_per_duty = np.array([s.torque_per_duty for s in servos])
     offset = np.array([s.load_offset for s in servos])
     duty = -(rec.raw["load_fraction"][settled] * 1024) - offset  # motor sense
     motor = duty * torque_per_duty
     model = rec.truth["tau"][settled]
-    assert (np.abs(motor - model) <= stiction + torque_per_duty).all()
+    assert (np.abs(motor - model) <= stiction + 0.5 * torque_per_duty).all()
 
 
 def test_quantisation_is_exact(held):
@@ -93,11 +91,11 @@ def test_read_rate_and_timeline(held):
     )
 
 
-def test_base_motion_is_recorded(arm):
+def test_base_motion_is_recorded(paper_arm):
     shake = Stage(
         "shake", 2.0, (45, 45), 0.1, base=BaseOscillation("vertical", 0.05, 2.0)
     )
-    rec = simulate(Scenario("shake", (shake,), settle=0.5), arm, seed=1)
+    rec = simulate(Scenario("shake", (shake,), settle=0.5), paper_arm, seed=1)
     a_z = rec.base[:, 12]  # linear acceleration, world z [m/s²]
     w = 2 * np.pi * 2.0
     np.testing.assert_allclose(a_z, -0.05 * w**2 * np.sin(w * rec.t), atol=1e-9)
@@ -128,29 +126,20 @@ def test_measurement_noise_is_one_register_unit():
     np.testing.assert_allclose(noise, expected)
 
 
-@pytest.mark.parametrize(
-    "make,field",
-    [
-        (lambda: Stage("x", 1.0, (45, 45), -0.1), "payload_mass"),
-        (lambda: Stage("x", 0.0, (45, 45)), "duration"),
-        (lambda: BaseOscillation("vertical", 0.05, 0.0), "base.frequency"),
-        (lambda: Scenario("x", (Stage("x", 1.0, (45, 45)),), rate=0), "rate"),
-        (lambda: mx28(coulomb=-0.01), "servo.coulomb"),
-    ],
-)
-def test_bad_values_are_refused_naming_the_field(make, field):
+def test_bad_servo_value_is_refused_naming_the_field():
+    # (the scenario's own fields: test_scenarios.py)
     with pytest.raises(ScenarioError) as err:
-        make()
-    assert err.value.field == field
+        mx28(coulomb=-0.01)
+    assert err.value.field == "servo.coulomb"
 
 
-def test_pose_outside_the_limits_is_refused_before_simulating(arm):
+def test_pose_outside_the_limits_is_refused_before_simulating(paper_arm):
     scenario = Scenario("x", (Stage("up", 1.0, (120, 0)),))
     with pytest.raises(ScenarioError, match=r"up\.pose_deg\[0\]"):
-        simulate(scenario, arm)
+        simulate(scenario, paper_arm)
 
 
-def test_servo_count_must_match_the_arm(arm):
+def test_servo_count_must_match_the_arm(paper_arm):
     scenario = Scenario("x", (Stage("a", 1.0, (45, 45)),))
     with pytest.raises(ScenarioError, match="servo"):
-        simulate(scenario, arm, servo=(mx28(),))
+        simulate(scenario, paper_arm, servo=(mx28(),))

@@ -60,7 +60,7 @@ def test_pinocchio_and_drake_load(name):
     }
 
 
-def test_paper_arm_geometry():
+def test_paper_arm_geometry(paper_arm):
     urdf = yourdfpy.URDF.load(
         str(urdf_dir() / "paper_arm.urdf"), build_scene_graph=False, load_meshes=False
     )
@@ -69,18 +69,16 @@ def test_paper_arm_geometry():
     assert -joints["gripper_joint"].origin[2, 3] == pytest.approx(0.1055)  # L2
     np.testing.assert_array_equal(joints["joint1"].axis, joints["joint2"].axis)
     # zero is straight down; POS(90, 0) puts the gripper horizontal at +x
-    arm = ArmModel.from_urdf()
-    _, p = arm.tool_pose(np.radians([0, 0]))
+    _, p = paper_arm.tool_pose(np.radians([0, 0]))
     np.testing.assert_allclose(p, [0, 0, -(0.0733 + 0.1055)], atol=1e-15)
-    _, p = arm.tool_pose(np.radians([90, 0]))
+    _, p = paper_arm.tool_pose(np.radians([90, 0]))
     np.testing.assert_allclose(p, [0.0733 + 0.1055, 0, 0], atol=1e-15)
 
 
-def test_paper_arm_masses_come_from_the_datasheets():
-    arm = ArmModel.from_urdf()
+def test_paper_arm_masses_come_from_the_datasheets(paper_arm):
     # the MX-28 case (72 g) is the mount's; links carry an AX-18A (55.9 g) each
-    assert arm.mount_inertia.mass == pytest.approx(0.072)
-    masses = [arm.model.inertias[i].mass for i in (2, 3)]
+    assert paper_arm.mount_inertia.mass == pytest.approx(0.072)
+    masses = [paper_arm.model.inertias[i].mass for i in (2, 3)]
     assert all(0.0559 < m < 0.0559 + 0.03 for m in masses)
 
 
