@@ -199,7 +199,10 @@ class BatchEstimator:
                     mad = 1.4826 * np.median(np.abs(within), axis=0)
                     variance = np.maximum(mad**2, self._variance_floor(target))
                 scaled = np.abs(residual) / np.sqrt(variance + held)
+                previous = weights
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
+                if np.abs(weights - previous).max() < 1e-6:  # reweighting converged
+                    break
                 system = self._normal_equations(
                     design, target, weights, variance, held, labels
                 )
