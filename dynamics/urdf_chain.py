@@ -58,7 +58,8 @@ def _parse(source: str, text: str | None, path: Path | None) -> yourdfpy.URDF:
     kwargs = {"load_meshes": False, "build_scene_graph": False}
     try:
         if text is not None:
-            urdf = yourdfpy.URDF.load(io.StringIO(text), **kwargs)
+            # bytes: lxml refuses text that declares its own encoding
+            urdf = yourdfpy.URDF.load(io.BytesIO(text.encode()), **kwargs)
         else:
             urdf = yourdfpy.URDF.load(str(path), **kwargs)
     except etree.XMLSyntaxError as exc:

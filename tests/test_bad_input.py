@@ -144,3 +144,10 @@ def test_unnormalised_quaternion_reaches_the_user(paper_arm):
         paper_arm.joint_torques(
             [0.1, 0.2], base=BaseMotion(orientation_xyzw=(0, 0, 0, 2))
         )
+
+
+def test_urdf_text_with_an_encoding_declaration_loads():
+    # what the shipped files (and most tools) write as their first line
+    text = urdf_path().read_text()
+    assert text.startswith("<?xml version='1.0' encoding='utf-8'?>")
+    assert ArmModel.from_urdf_string(text).joint_names == ("joint1", "joint2")
