@@ -97,7 +97,8 @@ def calibration_runs(arm: ArmModel, servos, seed: int = 1000, stage_duration=5.0
 def fit_calibration(arm: ArmModel, servos=None, seed: int = 1000) -> CalibrationResult:
     """The servo calibration skyscale's estimators use in the evaluation."""
     servos = paper_servos() if servos is None else servos
-    return calibrate(arm, calibration_runs(arm, servos, seed))
+    specs = [s.spec for s in servos]
+    return calibrate(arm, calibration_runs(arm, servos, seed), servos=specs)
 
 
 def _settled(scenario: Scenario, rec: Recording, skip: float, stage=None) -> np.ndarray:

@@ -167,13 +167,16 @@ class BatchEstimator:
         # shared by the pose's samples (generalised least squares over poses)
         labels = friction_segments(used)
         held = np.array([cal.friction for cal in self.calibrations]) ** 2 / 3
-        reading_cal = data.calibrated(self.calibrations)
+        cals = self.calibrations
+        reading_cal = data.calibrated(cals)
         if self.fit_calibration:
-            # residual = g∘(dir·reading) + o − τ_arm − Y π: z = (π, g, o)
+            # residual = g∘(dir·reading) + o − motion terms − τ_arm − Y π:
+            # z = (π, g, o); the Coulomb and back-EMF terms stay as calibrated
             design = np.concatenate(
                 [data.regressor, self._calibration_rows(data)], axis=2
             )
-            target = -data.arm_torque
+            applied = [cal.apply(data.reading[:, j]) for j, cal in enumerate(cals)]
+            target = reading_cal - np.column_stack(applied) - data.arm_torque
         else:
             design, target = data.regressor, reading_cal - data.arm_torque
 

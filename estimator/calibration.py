@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from dynamics import ArmModel, Payload
-from dynamics.servo import ServoCalibration, load_calibration, save_calibration
+from dynamics import ArmModel, InvalidInput, Payload
+from dynamics.servo import (
+    SERVOS,
+    ServoCalibration,
+    ServoSpec,
+    load_calibration,
+    save_calibration,
+)
 
 from .exceptions import NotEnoughData
 from .payload_model import (
@@ -80,6 +86,25 @@ def _payload_series(recording: Recording, payload) -> tuple[np.ndarray, np.ndarr
     return mass, com
 
 
+def _back_emf(arm: ArmModel, servos) -> np.ndarray:
+    """Each joint's datasheet back-EMF [N·m·s/rad] (zeros without servos)."""
+    if servos is None:
+        return np.zeros(arm.nq)
+    servos = list(servos)
+    if len(servos) != arm.nq:
+        raise InvalidInput("servos", servos, f"needs one per joint ({arm.nq})")
+    specs = []
+    for servo in servos:
+        if isinstance(servo, str):
+            if servo not in SERVOS:
+                raise InvalidInput("servos", servo, f"not one of {', '.join(SERVOS)}")
+            servo = SERVOS[servo]
+        if not isinstance(servo, ServoSpec):
+            raise InvalidInput("servos", servo, "needs ServoSpec or servo names")
+        specs.append(servo)
+    return np.array([spec.back_emf for spec in specs])
+
+
 def _fit_joint(reading: np.ndarray, model: np.ndarray, motion=None) -> ServoCalibration:
     """Fit ``model ≈ slope·reading + offset − coulomb·motion`` over segments.
 
@@ -119,6 +144,7 @@ def calibrate(
     arm: ArmModel,
     recordings: Sequence[Recording],
     payloads: Sequence[Payload | float | np.ndarray | None] | None = None,
+    servos: Sequence[ServoSpec | str] | None = None,
 ) -> CalibrationResult:
     """Fit each joint's gain, offset, direction and friction band.
 
@@ -134,7 +160,9 @@ def calibrate(
     segment is the friction held at that pose: the band is the 99th
     percentile of it. The jitter within segments is reported as the noise.
     Include no-load runs and several poses: the gain is fixed by how the
-    torque varies, the offset by its level.
+    torque varies, the offset by its level. Given the servos, each joint's
+    ``damping`` (the motor's back-EMF) is ``gain · spec.back_emf``, from the
+    datasheet: static segments hold too little motion to fit it.
 
     Args:
         arm: The arm model.
@@ -143,16 +171,20 @@ def calibrate(
         payloads: Per recording a Payload, a mass [kg] or a per-sample mass
             array (point mass at the tool frame), or None to use that
             recording's ``truth`` (``mass`` and optional ``com``).
+        servos: The joints' servos, one per joint: :class:`ServoSpec` or a
+            name in ``dynamics.servo.SERVOS`` (e.g. ``"MX-28"``); None: no
+            back-EMF term (``damping`` 0).
 
     Returns:
         The calibrations with their in-sample and cross-validated errors.
     """
     if not recordings:
         raise NotEnoughData(2, 0, "no recordings")
+    back_emf = _back_emf(arm, servos)
     payloads = [None] * len(recordings) if payloads is None else list(payloads)
     if len(payloads) != len(recordings):
         raise ValueError(f"{len(payloads)} payloads for {len(recordings)} recordings")
-    readings, models, poses, masses, runs, motions = [], [], [], [], [], []
+    readings, models, poses, masses, runs, motions, speeds = ([] for _ in range(7))
     for i, (recording, payload) in enumerate(zip(recordings, payloads, strict=True)):
         usable = recording.select(~recording.saturated.any(axis=1))
         mass, com = _payload_series(usable, payload)
@@ -161,11 +193,13 @@ def calibrate(
         models.append(data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis))
         readings.append(data.reading)
         motions.append(data.last_motion)
+        speeds.append(data.velocity)
         poses.append(usable.q)
         masses.append(mass)
         runs.append(np.full(len(mass), i))
-    reading, model, pose, mass, run, motion = (
-        np.concatenate(x) for x in (readings, models, poses, masses, runs, motions)
+    reading, model, pose, mass, run, motion, speed = (
+        np.concatenate(x)
+        for x in (readings, models, poses, masses, runs, motions, speeds)
     )
     labels = static_segments(pose, mass, run)
     if labels.max(initial=-1) < 1:
@@ -178,7 +212,14 @@ def calibrate(
         _fit_joint(seg_reading[:, j], seg_model[:, j], seg_motion[:, j])
         for j in range(arm.nq)
     ]
-    jitter = reading - seg_reading[labels]
+    fitted = [
+        replace(cal, damping=cal.gain * be)
+        for cal, be in zip(fitted, back_emf, strict=True)
+    ]
+    # the reading less what back-EMF takes, in reading units (servo sense)
+    direction = np.array([cal.direction for cal in fitted])
+    effective = reading - direction * back_emf * speed
+    jitter = effective - segment_rows(effective, labels)[labels]
     gains = np.array([cal.gain for cal in fitted])
     dof = max(len(reading) - len(seg_reading), 1)  # one mean per segment spent
     noise_std = gains * np.sqrt(np.sum(jitter**2, axis=0) / dof)  # [N·m], joint

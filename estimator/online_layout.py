@@ -172,6 +172,7 @@ PARAM_BLOCKS = (
     ("offset", "nq", "calibration offset [N·m]"),
     ("friction", "nq", "residual friction band half-width (consider bias) [N·m]"),
     ("coulomb", "nq", "Coulomb friction along the last motion, d·coulomb [N·m]"),
+    ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
     ("direction", "nq", "servo sense vs URDF axis (±1)"),
     ("noise_std", "nq", "torque noise σ [N·m]"),
     ("saturation", "nq", "abs(reading) at which it is saturated [N·m] (inf: none)"),
@@ -208,7 +209,7 @@ def input_layout(nq: int) -> Layout:
 
 
 def param_layout(nq: int) -> Layout:
-    """Layout of ``params`` for an arm of nq joints (size 7·nq + 23)."""
+    """Layout of ``params`` for an arm of nq joints (size 8·nq + 23)."""
     return Layout("params", PARAM_BLOCKS, nq)
 
 

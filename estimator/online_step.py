@@ -9,9 +9,11 @@ an exported FMU run the same arithmetic; there is no Python logic inside.
 
 Measurement, per sample::
 
-    y = τ_cal − d·coulomb − τ_arm(q, v, a, base) = H π4 + b + ε
+    y = τ_cal − d·coulomb − damping·v − τ_arm(q, v, a, base) = H π4 + b + ε
 
-with ``τ_cal = direction·gain·reading + offset`` per joint and H the twin's
+with ``τ_cal = direction·gain·reading + offset`` per joint (the reading is
+the controller's duty; ``damping·v`` is what back-EMF takes from the motor's
+torque at speed v) and H the twin's
 regressor's first four columns (the inertia columns, the payload's own
 rotational inertia, are neglected: small against the arm's lever, and static
 poses do not excite them). ε ~ N(0, Rσ), ``Rσ = diag(σ_j²)`` [N·m²], is
@@ -176,7 +178,7 @@ def build_step_function(arm) -> ca.Function:
     tau_cal = tau_cal + par[lay_p.offset]
     tau_arm = twin.torques(q, v, a, base, ca.DM.zeros(10))[0]
     h = twin.regressor(q, v, a, base)[0][:, :4]
-    y = tau_cal - motion * par[lay_p.coulomb] - tau_arm  # payload's [N·m]
+    y = tau_cal - motion * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
     bias = ca.diag(par[lay_p.friction] ** 2 / 3.0)  # B [N·m²]
     sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
     noise = bias + sigma2

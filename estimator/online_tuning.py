@@ -113,9 +113,10 @@ def step_parameters(
         arm: The :class:`~dynamics.ArmModel` (joint names and order).
         calibration: Joint name → :class:`ServoCalibration` (or a
             :class:`CalibrationResult`); missing joints get the identity
-            (gain 1, offset 0, friction 0, direction +1, coulomb 0). Its
-            ``coulomb`` is the direction term's friction, ``friction`` the
-            residual band of the consider bias.
+            (gain 1, offset 0, friction 0, direction +1, coulomb 0, damping
+            0). Its ``coulomb`` is the direction term's friction,
+            ``friction`` the residual band of the consider bias, ``damping``
+            the motor's back-EMF.
         noise_std: White torque noise σ, scalar or (nq,) [N·m], > 0; the
             calibration's friction band is a separate, considered bias.
         saturation: (nq,) reading limits [N·m], or None for +inf (no check).
@@ -128,7 +129,7 @@ def step_parameters(
     tuning = OnlineTuning() if tuning is None else tuning
     cal = calibration_list(arm, calibration)
     params = np.zeros(lay.size)
-    for key in ("gain", "offset", "friction", "direction", "coulomb"):
+    for key in ("gain", "offset", "friction", "direction", "coulomb", "damping"):
         params[getattr(lay, key)] = [getattr(c, key) for c in cal]
     sigma = np.broadcast_to(np.asarray(noise_std, dtype=float), (nq,))
     if not (np.isfinite(sigma) & (sigma > 0)).all():

@@ -80,18 +80,23 @@ class RegressionData:
         reading: The recording's torques (N, nq) [N·m], uncalibrated.
         last_motion: Sign of each joint's last motion (N, nq), as
             :attr:`Recording.last_motion`.
+        velocity: Joint velocities (N, nq) [rad/s], for the motor's
+            back-EMF (``ServoCalibration.damping``).
     """
 
     regressor: np.ndarray
     arm_torque: np.ndarray
     reading: np.ndarray
     last_motion: np.ndarray
+    velocity: np.ndarray
 
     def calibrated(self, calibrations: list[ServoCalibration]) -> np.ndarray:
-        """Calibrated load torques (N, nq) [N·m], the Coulomb term taken out."""
+        """Calibrated load torques (N, nq) [N·m], Coulomb and back-EMF taken out."""
         return np.column_stack(
             [
-                cal.load_torque(self.reading[:, j], self.last_motion[:, j])
+                cal.load_torque(
+                    self.reading[:, j], self.last_motion[:, j], self.velocity[:, j]
+                )
                 for j, cal in enumerate(calibrations)
             ]
         )
@@ -126,6 +131,7 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
         arm_torque,
         np.asarray(recording.tau),
         np.asarray(recording.last_motion),
+        np.zeros((n, arm.nq)) if recording.v is None else np.asarray(recording.v),
     )
 
 

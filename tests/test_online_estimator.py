@@ -934,7 +934,7 @@ def test_layouts_grow_with_the_joints():
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 12 * nq + 36 and param_layout(nq).size == 7 * nq + 23
+        assert st.size == 12 * nq + 36 and param_layout(nq).size == 8 * nq + 23
         assert st.cross_covariance == slice(36, 36 + 4 * nq)
         assert (st.t_last, st.valid, st.draw_samples) == (22, 31, 35)
         # the direction term's blocks were appended: older indices stand

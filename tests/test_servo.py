@@ -268,11 +268,12 @@ def test_calibration_dict_round_trip():
         "friction": 0.02,
         "direction": -1,
         "coulomb": 0.0,
+        "damping": 0.0,
     }
     assert ServoCalibration.from_dict(d) == cal
     assert ServoCalibration.from_dict({}) == ServoCalibration()
-    # files written before the coulomb term existed still load
-    del d["coulomb"]
+    # files written before the coulomb and damping terms existed still load
+    del d["coulomb"], d["damping"]
     assert ServoCalibration.from_dict(d) == cal
 
 
@@ -282,6 +283,24 @@ def test_load_torque_follows_the_last_motion():
     np.testing.assert_allclose(cal.load_torque(reading, [1, 0, -1]), [0.47, 0.5, 0.53])
     with pytest.raises(InvalidInput, match="coulomb"):
         ServoCalibration(coulomb=-0.01)
+
+
+def test_load_torque_takes_out_the_back_emf():
+    # a joint turning at v delivers damping·v less than its duty says
+    cal = ServoCalibration(gain=2.0, offset=0.1, damping=0.3, direction=-1)
+    reading = np.array([-0.2, -0.2, -0.2])
+    torque = cal.load_torque(reading, [0, 0, 0], [0.1, 0.0, -0.1])
+    np.testing.assert_allclose(torque, [0.47, 0.5, 0.53], atol=1e-12)
+    with pytest.raises(InvalidInput, match="damping"):
+        ServoCalibration(damping=-0.1)
+    with pytest.raises(InvalidInput, match="velocity"):
+        cal.load_torque(0.1, 0, np.nan)
+
+
+def test_back_emf_is_stall_torque_over_no_load_speed():
+    # MX-28: 2.5 N·m stall and 55 rpm at 12 V; AX-18A: 1.8 N·m and 97 rpm
+    assert MX28.back_emf == pytest.approx(2.5 / (55 * np.pi / 30), rel=1e-12)
+    assert AX18A.back_emf == pytest.approx(1.8 / (97 * np.pi / 30), rel=1e-12)
 
 
 def test_save_load_round_trip(tmp_path):

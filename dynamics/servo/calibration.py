@@ -50,6 +50,11 @@ class ServoCalibration:
             [N·m]: a joint that came to rest moving in direction d (±1) reads
             ``d·coulomb`` more than its load (lifted into place it reads
             high, sagged into place low); see :meth:`load_torque`.
+        damping: Torque the motor loses per joint speed, in [N·m·s/rad]: the
+            reading is the controller's duty, and a DC motor's torque at a
+            given duty falls with speed (back-EMF), so a joint turning at v
+            delivers ``damping·v`` less than its reading says
+            (:meth:`ServoSpec.back_emf` gives it from the datasheet).
     """
 
     gain: float = 1.0
@@ -57,6 +62,7 @@ class ServoCalibration:
     friction: float = 0.0
     direction: int = 1
     coulomb: float = 0.0
+    damping: float = 0.0
 
     def __post_init__(self) -> None:
         # Normalised to plain floats/ints so to_dict() is always JSON-ready.
@@ -69,6 +75,8 @@ class ServoCalibration:
         object.__setattr__(self, "direction", int(self.direction))
         coulomb = _real("coulomb", self.coulomb, non_negative=True)
         object.__setattr__(self, "coulomb", coulomb)
+        damping = _real("damping", self.damping, non_negative=True)
+        object.__setattr__(self, "damping", damping)
 
     def apply(self, torque_reading):
         """Joint torque in [N·m] = direction·gain·reading + offset.
@@ -78,20 +86,22 @@ class ServoCalibration:
         arr, scalar = _finite(torque_reading, "torque_reading")
         return _out(self.direction * self.gain * arr + self.offset, scalar)
 
-    def load_torque(self, torque_reading, last_motion):
-        """The joint's load torque [N·m]: :meth:`apply` less ``last_motion·coulomb``.
+    def load_torque(self, torque_reading, last_motion, velocity=0.0):
+        """The joint's load torque [N·m].
+
+        :meth:`apply` less ``last_motion·coulomb`` and less ``damping·velocity``.
 
         Args:
             torque_reading: Uncalibrated torque in [N·m], servo sense.
             last_motion: Sign of the joint's last motion (−1, 0, +1), URDF
                 sense (0: unknown, no correction).
+            velocity: Joint velocity in [rad/s], URDF sense.
         """
         arr, scalar = _finite(torque_reading, "torque_reading")
         motion, _ = _finite(last_motion, "last_motion")
-        return _out(
-            self.direction * self.gain * arr + self.offset - motion * self.coulomb,
-            scalar,
-        )
+        speed, _ = _finite(velocity, "velocity")
+        torque = self.direction * self.gain * arr + self.offset
+        return _out(torque - motion * self.coulomb - self.damping * speed, scalar)
 
     def invert(self, joint_torque):
         """Servo torque reading in [N·m] that :meth:`apply` maps to the input.

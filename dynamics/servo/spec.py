@@ -147,6 +147,18 @@ class ServoSpec:
         ticks = ticks.astype(np.int64)
         return np.int64(ticks) if scalar else ticks
 
+    @property
+    def back_emf(self) -> float:
+        """Torque lost per output speed at a fixed duty, in [N·m·s/rad].
+
+        A DC motor's torque at a given PWM duty falls linearly with speed,
+        from the stall torque at rest to zero at the no-load speed (12 V
+        datasheet values; both scale with voltage, their ratio does not).
+        In the units of the uncalibrated torque reading: a calibration's
+        ``damping`` is ``gain · back_emf``.
+        """
+        return float(self.stall_torque(12.0)) / self.no_load_speed
+
     def stall_torque(self, voltage=12.0):
         """Stall torque in [N·m], piecewise linear through the datasheet points.
 
