@@ -18,6 +18,7 @@ from .payload_model import (
     friction_segments,
     gls_chi2,
     gls_normal_equations,
+    hold_static_poses,
     identifiable_mask,
     marginal_covariance,
     parameter_jacobian,
@@ -162,10 +163,10 @@ class BatchEstimator:
                 needed, int(usable.sum()), f"{int((~usable).sum())} saturated samples"
             )
         used = recording.select(usable)
-        data = regression_data(self.arm, used)
         # friction holds each static pose at one draw in its band: a bias
         # shared by the pose's samples (generalised least squares over poses)
         labels = friction_segments(used)
+        data = hold_static_poses(regression_data(self.arm, used), labels)
         held = np.array([cal.friction for cal in self.calibrations]) ** 2 / 3
         cals = self.calibrations
         reading_cal = data.calibrated(cals)

@@ -12,7 +12,7 @@ function of θ = (m, cx, cy, cz): ``π(θ) = [m, m c, m (|c|² 1 − c cᵀ)]``.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -185,6 +185,30 @@ def friction_segments(recording) -> np.ndarray:
     out = labels.copy()
     out[shaking] = labels.max() + 1 + np.arange(int(shaking.sum()))
     return np.unique(out, return_inverse=True)[1].reshape(-1)
+
+
+def hold_static_poses(data: RegressionData, labels: np.ndarray) -> RegressionData:
+    """``data`` with the arm model held at its mean over each static segment.
+
+    In a segment of several samples (the arm holding a pose on a still UAV,
+    :func:`friction_segments`) the regressor and the arm's torque are
+    replaced by their segment means; the readings keep their jitter (the
+    noise). Within such a segment the joints sit within a few encoder
+    ticks: what varies from sample to sample is the encoder flickering
+    across a tick edge and the derivative noise of Present Speed, and the
+    reading jumps with that flicker (an AX-18A's punch) — controller
+    behaviour, not load. Regressing the reading's jitter on the model's
+    (errors in variables) puts a spurious slope into the mass: at no load
+    about 13 g on the paper's POS(45, 45), against 1 g held.
+    """
+    counts = np.bincount(labels)
+    held = counts[labels] > 1
+    if not held.any():
+        return data
+    regressor, arm_torque = data.regressor.copy(), data.arm_torque.copy()
+    regressor[held] = segment_means(data.regressor, labels)[held]
+    arm_torque[held] = segment_means(data.arm_torque, labels)[held]
+    return replace(data, regressor=regressor, arm_torque=arm_torque)
 
 
 def pose_groups(q: np.ndarray) -> np.ndarray:
