@@ -9,7 +9,8 @@ batch fit's mass std over seeded runs divided by the Cramér–Rao bound.
 
 Targets (issue 4, 2-core machine): simulation ≥ 20× real time; skyscale's
 mass error ≤ ⅓ of the paper algorithm's on every stage; online settling to
-5 % within 0.2 s; frictionless batch std ≤ 1.2 × the bound.
+5 % within 0.2 s; frictionless batch std ≤ 1.2 × the bound (given the
+bound's noise model; also shown with the noise learned from the residuals).
 """
 
 from __future__ import annotations
@@ -39,12 +40,15 @@ def simulation_speed(arm) -> float:
     return float(np.median(ratios))
 
 
-def frictionless_efficiency(arm, runs: int) -> tuple[float, float]:
+def frictionless_efficiency(arm, runs: int, learned: bool) -> tuple[float, float]:
     """Batch mass std / Cramér–Rao bound with frictionless servos (and its bound).
 
     The bound is for the sensor noise the seeds change (one register unit of
     load noise plus quantisation): the AX-18A's hunting around its goal is
     deterministic, the same in every run, so it biases rather than spreads.
+    ``learned``: the fit learns its noise from its residuals, which weights
+    each joint by its whole jitter, hunting included; else it is given the
+    bound's noise model (an efficiency test proper).
     """
     servos = tuple(s.without_friction() for s in paper_servos())
     poses = ((45, 45), (30, 60), (60, 10), (0, 90))
@@ -61,7 +65,8 @@ def frictionless_efficiency(arm, runs: int) -> tuple[float, float]:
         rec = simulate(scenario, arm, servos, seed=seed)
         settled = rec.t >= scenario.starts[rec.truth["stage"].astype(int)] + 1.0
         part = rec.select(settled)
-        estimate = BatchEstimator(arm, cal).fit(part)
+        given = None if learned else noise
+        estimate = BatchEstimator(arm, cal, noise_std=given).fit(part)
         masses.append(estimate.mass)
         bounds.append(np.sqrt(cramer_rao_bound(arm, part, noise, Payload(0.273))[0, 0]))
     return float(np.std(masses, ddof=1) / np.median(bounds)), float(np.median(bounds))
@@ -77,11 +82,12 @@ def main() -> None:
     if not args.skip_demo:
         with tempfile.TemporaryDirectory() as tmp:
             run_demo(tmp, progress=lambda text: print(text) if "\n" in text else None)
-    ratio, bound = frictionless_efficiency(arm, args.runs)
-    print(
-        f"frictionless batch mass std / Cramér–Rao bound over {args.runs} runs: "
-        f"{ratio:.2f} (bound {bound * 1000:.2f} g)"
-    )
+    for learned, label in ((False, "the bound's noise"), (True, "noise learned")):
+        ratio, bound = frictionless_efficiency(arm, args.runs, learned)
+        print(
+            f"frictionless batch mass std / Cramér–Rao bound over {args.runs} "
+            f"runs, {label}: {ratio:.2f} (bound {bound * 1000:.2f} g)"
+        )
 
 
 if __name__ == "__main__":
