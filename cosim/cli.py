@@ -143,12 +143,15 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     arm = _arm(args)
-    result = calibrate(arm, [Recording.load(path) for path in args.recordings])
+    servos = None if args.servos is None else args.servos.split(",")
+    recordings = [Recording.load(path) for path in args.recordings]
+    result = calibrate(arm, recordings, servos=servos)
     result.save(args.out)
     for name, cal in result.calibrations.items():
         print(
             f"{name:<12} gain {cal.gain:.4f}  direction {cal.direction:+d}  "
-            f"offset {cal.offset:+.4f} N·m  friction ±{cal.friction:.4f} N·m"
+            f"offset {cal.offset:+.4f} N·m  friction ±{cal.friction:.4f} N·m  "
+            f"damping {cal.damping:.4f} N·m·s/rad"
         )
     print(f"cross-validated RMS error per joint [N·m]: {np.round(result.cv_rms, 5)}")
     print(f"wrote {args.out}")
@@ -218,6 +221,13 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("out", help="calibration JSON file to write")
     cal.add_argument("recordings", nargs="+", help=".npz recordings with truth['mass']")
     _add_arm_options(cal)
+    cal.add_argument(
+        "--servos",
+        default=None,
+        help="the joints' servos, comma-separated, e.g. MX-28,AX-18A (the paper's "
+        "arm): their datasheet back-EMF becomes each joint's damping "
+        "(default: none, damping 0)",
+    )
     cal.set_defaults(run=_cmd_calibrate)
 
     demo = sub.add_parser(

@@ -10,7 +10,8 @@ import pytest
 from estimator_data import static_recording
 
 from cosim.cli import main
-from dynamics import Payload, example_robot_data_urdf
+from dynamics import AX18A, MX28, Payload, example_robot_data_urdf
+from estimator import CalibrationResult
 
 
 def test_model_prints_the_paper_table(capsys, paper_arm):
@@ -95,6 +96,21 @@ def test_calibrate_then_fit_from_files(tmp_path, capsys, paper_arm):
     mass_row = next(line for line in out.splitlines() if line.startswith("mass"))
     assert float(mass_row.split()[2]) == pytest.approx(0.2, rel=1e-6)
     assert "cy [m, tool frame]" in out and "not identifiable" in out
+
+
+def test_calibrate_with_servos_writes_their_back_emf(tmp_path, capsys, paper_arm):
+    poses = [(0, 90), (45, 45), (90, 0)]
+    paths = []
+    for i, mass in enumerate((0.0, 0.273)):
+        paths.append(str(tmp_path / f"cal{i}.npz"))
+        static_recording(paper_arm, poses, Payload(mass)).save(paths[-1])
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", str(cal), *paths, "--servos", "MX-28,AX-18A"]) == 0
+    assert f"damping {MX28.back_emf:.4f} N·m·s/rad" in capsys.readouterr().out
+    loaded = CalibrationResult.load(cal)
+    assert loaded["joint2"].damping == pytest.approx(AX18A.back_emf, rel=1e-9)
+    assert main(["calibrate", str(cal), *paths, "--servos", "MX-28"]) == 2
+    assert "servos" in capsys.readouterr().err
 
 
 def test_fit_of_a_missing_file_exits_2(capsys, tmp_path):

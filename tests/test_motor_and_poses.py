@@ -1,0 +1,128 @@
+"""The motor's back-EMF (``ServoCalibration.damping``) and static poses held.
+
+A servo's load reading is its controller's duty: at speed v the motor
+delivers ``damping·v`` less than that. And at a held pose the encoder
+flickers across a tick edge while the reading jumps with it — controller
+behaviour that the batch fit must not read as load.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from estimator_data import static_recording
+
+from dynamics import AX18A, MX28, ArmModel, InvalidInput, Payload, ServoCalibration
+from estimator import BatchEstimator, OnlineEstimator, Recording, calibrate
+from estimator.payload_model import hold_static_poses, regression_data
+
+PAYLOAD = Payload(0.2)
+CENTRED = ((0.0, 0.0),) * 3
+#: The paper's servos' back-EMF at a gain of 1 [N·m·s/rad].
+DAMPING = np.array([MX28.back_emf, AX18A.back_emf])
+
+
+def _lifting(arm: ArmModel, damping: np.ndarray) -> Recording:
+    """The arm lifted from POS(20, 20) to POS(60, 70) in 4 s (half-cosine).
+
+    Readings are the duty: the delivered torque plus ``damping·v`` (one-way,
+    so back-EMF biases rather than averages out).
+    """
+    t = np.arange(0, 4, 0.02)
+    w = np.pi / 4
+    amp = np.radians([40.0, 50.0])
+    q = np.radians([20.0, 20.0]) + amp * (1 - np.cos(w * t))[:, None] / 2
+    v = amp * w * np.sin(w * t)[:, None] / 2
+    a = amp * w**2 * np.cos(w * t)[:, None] / 2
+    torque = np.array(
+        [arm.joint_torques(*x, payload=PAYLOAD) for x in zip(q, v, a, strict=True)]
+    )
+    truth = {"mass": np.full(len(t), PAYLOAD.mass), "com": np.zeros((len(t), 3))}
+    return Recording(t, q, torque + damping * v, v=v, a=a, truth=truth)
+
+
+@pytest.fixture
+def calibrations(paper_arm):
+    names = paper_arm.joint_names
+    with_emf = {
+        n: ServoCalibration(damping=d) for n, d in zip(names, DAMPING, strict=True)
+    }
+    return with_emf, {n: ServoCalibration() for n in names}
+
+
+def test_batch_takes_the_back_emf_out(paper_arm, calibrations):
+    with_emf, without = calibrations
+    rec = _lifting(paper_arm, DAMPING)
+    fit = BatchEstimator(paper_arm, with_emf, com_bounds=CENTRED).fit(rec)
+    # noise-free, exact model: what is left is the solver's tolerance
+    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-6)
+    biased = BatchEstimator(paper_arm, without, com_bounds=CENTRED).fit(rec)
+    # up to 0.12 N·m (0.27 rad/s on joint 1) against ~1 N·m/kg: 51 g here
+    assert abs(biased.mass - PAYLOAD.mass) > 0.01
+
+
+def test_online_takes_the_back_emf_out(paper_arm, calibrations):
+    with_emf, without = calibrations
+    rec = _lifting(paper_arm, DAMPING)
+    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    last = OnlineEstimator(paper_arm, with_emf, noise_std=0.01, **tuning).run(rec)
+    assert last[-1].mass == pytest.approx(PAYLOAD.mass, abs=1e-4)
+    biased = OnlineEstimator(paper_arm, without, noise_std=0.01, **tuning).run(rec)
+    assert abs(biased[-1].mass - PAYLOAD.mass) > 0.005  # 11 g here
+
+
+def test_calibrate_takes_the_damping_from_the_datasheet(paper_arm):
+    poses = [(0, 90), (30, 60), (60, 30), (90, 0)]
+    runs = [
+        static_recording(paper_arm, poses, None),
+        static_recording(paper_arm, poses, PAYLOAD),
+    ]
+    result = calibrate(paper_arm, runs, servos=["MX-28", AX18A])
+    for cal, spec in zip(result.calibrations.values(), (MX28, AX18A), strict=True):
+        assert cal.damping == pytest.approx(cal.gain * spec.back_emf, rel=1e-12)
+    plain = calibrate(paper_arm, runs)
+    assert all(c.damping == 0.0 for c in plain.calibrations.values())
+    with pytest.raises(InvalidInput, match="servos"):
+        calibrate(paper_arm, runs, servos=["MX-28"])
+    with pytest.raises(InvalidInput, match="XL-320"):
+        calibrate(paper_arm, runs, servos=["XL-320", "MX-28"])
+
+
+def test_encoder_flicker_with_a_jumping_reading_is_no_load(paper_arm):
+    # POS(45, 45) held: joint 2 flickers across a tick edge (0.29°) and its
+    # reading jumps by an AX-18A punch (32 units ≈ 0.1 N·m) with each flicker,
+    # zero-mean over the segment
+    n = 200
+    pose = np.radians([45.0, 45.0])
+    flick = np.arange(n) % 2
+    q = np.tile(pose, (n, 1))
+    q[:, 1] += np.radians(300 / 1024) * (flick - 0.5)
+    torque = np.tile(paper_arm.joint_torques(pose, payload=PAYLOAD), (n, 1))
+    torque[:, 1] += 0.1 * (flick - 0.5)
+    truth = {"mass": np.full(n, PAYLOAD.mass), "com": np.zeros((n, 3))}
+    rec = Recording(np.arange(n) / 50.0, q, torque, truth=truth)
+    fit = BatchEstimator(paper_arm, com_bounds=CENTRED).fit(rec)
+    # the mean of the two flicker poses' torques differs from the mean pose's
+    # by the second-order term, ~τ''·δ²/8 ≈ 1e-6 N·m: micrograms
+    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-4)
+
+
+def test_hold_static_poses_averages_only_held_segments(paper_arm):
+    rec = static_recording(paper_arm, [(0, 90), (45, 45)], PAYLOAD, samples_per_pose=5)
+    data = regression_data(paper_arm, rec)
+    labels = np.array([0] * 5 + [1, 2, 3, 4, 5])  # the second pose: one-sample
+    jitter = np.linspace(-1, 1, 10)[:, None, None] * 1e-3
+    noisy = type(data)(
+        data.regressor + jitter,
+        data.arm_torque,
+        data.reading,
+        data.last_motion,
+        data.velocity,
+    )
+    held = hold_static_poses(noisy, labels)
+    np.testing.assert_allclose(
+        held.regressor[:5], np.broadcast_to(noisy.regressor[:5].mean(0), (5, 2, 10))
+    )
+    np.testing.assert_array_equal(held.regressor[5:], noisy.regressor[5:])
+    np.testing.assert_array_equal(held.reading, noisy.reading)
+    assert hold_static_poses(noisy, np.arange(10)) is noisy
