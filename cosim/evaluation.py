@@ -95,7 +95,12 @@ def calibration_runs(arm: ArmModel, servos, seed: int = 1000, stage_duration=5.0
 
 
 def fit_calibration(arm: ArmModel, servos=None, seed: int = 1000) -> CalibrationResult:
-    """The servo calibration skyscale's estimators use in the evaluation."""
+    """The servo calibration skyscale's estimators use in the evaluation.
+
+    Fitted on :func:`calibration_runs`; each joint's back-EMF damping comes
+    from its servo's datasheet (``calibrate(..., servos=...)``), as a user
+    who knows which servos they bolted on would give it.
+    """
     servos = paper_servos() if servos is None else servos
     specs = [s.spec for s in servos]
     return calibrate(arm, calibration_runs(arm, servos, seed), servos=specs)
