@@ -133,6 +133,11 @@ STATE_BLOCKS = (
         "nq",
         "d, sign of each joint's last motion (−1, 0, +1; 0 before any) [-]",
     ),
+    (
+        "draw_kinematics",
+        "3·nq",
+        "mean q [rad], v [rad/s], a [rad/s²] over the draw: the model held there",
+    ),
 )
 
 #: ``output``: the estimate after the step. θ = (m, cx, cy, cz), c = m·c/m.
@@ -199,7 +204,7 @@ OUTPUT = Layout("output", OUTPUT_BLOCKS)
 
 
 def state_layout(nq: int) -> Layout:
-    """Layout of ``state`` for an arm of nq joints (size 12·nq + 36)."""
+    """Layout of ``state`` for an arm of nq joints (size 15·nq + 36)."""
     return Layout("state", STATE_BLOCKS, nq)
 
 

@@ -9,12 +9,18 @@ an exported FMU run the same arithmetic; there is no Python logic inside.
 
 Measurement, per sample::
 
-    y = τ_cal − d·coulomb − damping·v − τ_arm(q, v, a, base) = H π4 + b + ε
+    y = τ_cal − d·coulomb − damping·v − τ_arm(q̄, v̄, ā, base) = H π4 + b + ε
 
 with ``τ_cal = direction·gain·reading + offset`` per joint (the reading is
 the controller's duty; ``damping·v`` is what back-EMF takes from the motor's
-torque at speed v) and H the twin's
-regressor's first four columns (the inertia columns, the payload's own
+torque at speed v), (q̄, v̄, ā) the arm's kinematics averaged over the
+friction bias's current draw (below; this sample included) and H the twin's
+regressor there. Held, not per sample: at a held pose the encoder flickers
+across a tick edge and the reading jumps with it (an AX-18A's punch), which
+is the controller, not load, and a filter that regressed one on the other
+would read a spurious mass into it (errors in variables); the UAV's motion,
+measured by the IMU, stays per sample. H is the regressor's first four
+columns (the inertia columns, the payload's own
 rotational inertia, are neglected: small against the arm's lever, and static
 poses do not excite them). ε ~ N(0, Rσ), ``Rσ = diag(σ_j²)`` [N·m²], is
 white. Gear friction enters twice, as a known and as an unknown part:
@@ -173,15 +179,6 @@ def build_step_function(arm) -> ca.Function:
     moving = started * (ca.fabs(step) > par[lay_p.motion_threshold])
     motion = motion + moving * (ca.sign(step) - motion)
     q_seen = ca.if_else(moving + (1 - started), q, state[st.q_last])
-    # -- measurement model: the motor torque less the direction term
-    tau_cal = par[lay_p.direction] * par[lay_p.gain] * safe[lay_in.tau]
-    tau_cal = tau_cal + par[lay_p.offset]
-    tau_arm = twin.torques(q, v, a, base, ca.DM.zeros(10))[0]
-    h = twin.regressor(q, v, a, base)[0][:, :4]
-    y = tau_cal - motion * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
-    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0)  # B [N·m²]
-    sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
-    noise = bias + sigma2
     # -- predict: random walk, each variance capped at the prior's
     x = state[st.pi]
     cov = ca.reshape(state[st.covariance], 4, 4).T
@@ -200,12 +197,30 @@ def build_step_function(arm) -> ca.Function:
     redraw = ca.fmax(1 - started, moved)
     cross = ca.if_else(redraw, ca.DM.zeros(4, nq), cross)
     q_ref = ca.if_else(redraw, q, q_ref)
+    n_draw = state[st.draw_samples] * (1 - redraw)
+    # -- the arm's kinematics held at their mean over the draw (this sample
+    # in): at a held pose the encoder flickers across a tick edge and the
+    # reading jumps with it, which is the controller, not load; the UAV's
+    # motion, measured by the IMU, stays per sample
+    kinematics = ca.vertcat(q, v, a)
+    kin_bar = state[st.draw_kinematics]
+    kin_fit = kin_bar + (kinematics - kin_bar) / (n_draw + 1.0)
+    q_fit, v_fit, a_fit = kin_fit[:nq], kin_fit[nq : 2 * nq], kin_fit[2 * nq :]
+    # -- measurement model: the motor torque less the direction term and
+    # what back-EMF takes at this sample's speed
+    tau_cal = par[lay_p.direction] * par[lay_p.gain] * safe[lay_in.tau]
+    tau_cal = tau_cal + par[lay_p.offset]
+    tau_arm = twin.torques(q_fit, v_fit, a_fit, base, ca.DM.zeros(10))[0]
+    h = twin.regressor(q_fit, v_fit, a_fit, base)[0][:, :4]
+    y = tau_cal - motion * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
+    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0)  # B [N·m²]
+    sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
+    noise = bias + sigma2
     # -- change detection: z is the mass correction a fresh filter (P0) would
     # draw from this sample alone, over its spread if nothing has changed
     nu = y - h @ x
     s_pred, gain_pred, nis_pred = _kalman(cov, cross, h, noise, nu)
     _, gain_0, nis_0 = _kalman(p0, ca.DM.zeros(4, nq), h, noise, nu)
-    n_draw = state[st.draw_samples] * (1 - redraw)
     y_bar = state[st.draw_torque]
     h_bar = ca.reshape(state[st.draw_regressor], 4, nq).T
     draw = (n_draw, y_bar, h_bar, ca.mmax(par[lay_p.friction]) > 0)
@@ -240,6 +255,7 @@ def build_step_function(arm) -> ca.Function:
     n_draw = n_draw * (1 - change)
     weight = accepted / (n_draw + 1.0)
     y_bar, h_bar = y_bar + weight * (y - y_bar), h_bar + weight * (h - h_bar)
+    kin_bar = kin_bar + weight * (kinematics - kin_bar)
     residual = y - h @ x
     # -- valid (hysteresis) and settled (latched since the last change)
     var_m = cov[0, 0]
@@ -263,6 +279,7 @@ def build_step_function(arm) -> ca.Function:
     new[st.q_ref], new[st.draw_samples] = q_ref, n_draw + accepted
     new[st.draw_torque] = y_bar
     new[st.draw_regressor] = ca.reshape(h_bar.T, 4 * nq, 1)
+    new[st.draw_kinematics] = kin_bar
     new[st.cusum_up], new[st.cusum_down] = up * (1 - change), down * (1 - change)
     new[st.t_last], new[st.started] = safe[lay_in.t], 1.0
     new[st.n_accepted] = state[st.n_accepted] + accepted

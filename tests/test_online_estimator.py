@@ -495,7 +495,8 @@ def numpy_filter(arm, params, samples, consider=True):
     variance capped at the prior's by D P D (and C ← D C). Both subtract the
     direction term d·coulomb, d updated before it is used as
     :func:`motion_signs` does (a Schmitt trigger; the params' coulomb and
-    motion_threshold).
+    motion_threshold). Both evaluate the arm's model at the mean pose of the
+    draw's samples (this sample in), as the step holds it.
     """
     lay, nq = param_layout(arm.nq), arm.nq
     coulomb, d, q_last = params[lay.coulomb], np.zeros(nq), None
@@ -512,8 +513,6 @@ def numpy_filter(arm, params, samples, consider=True):
         moved = np.abs(q - q_last) > params[lay.motion_threshold]
         d = np.where(moved, np.sign(q - q_last), d)
         q_last = np.where(moved, q, q_last)
-        y = tau - d * coulomb - arm.joint_torques(q)
-        h = arm.payload_regressor(q)[:, :4]
         if t_last is not None:
             cov = cov + np.diag(np.square(rates)) * (t - t_last)
         scale = np.minimum(1.0, np.sqrt(np.diag(p0) / np.diag(cov)))
@@ -522,7 +521,12 @@ def numpy_filter(arm, params, samples, consider=True):
             q_ref is None
             or (np.abs(q - q_ref) > params[lay.friction_decorrelation]).any()
         ):
-            cross, q_ref = np.zeros((4, nq)), q
+            cross, q_ref, n_draw, q_bar = np.zeros((4, nq)), q, 0, np.zeros(nq)
+        # the arm's model held at the draw's mean pose, this sample in
+        n_draw += 1
+        q_bar = q_bar + (q - q_bar) / n_draw
+        y = tau - d * coulomb - arm.joint_torques(q_bar)
+        h = arm.payload_regressor(q_bar)[:, :4]
         nu = y - h @ x
         if consider:
             s = h @ cov @ h.T + h @ cross + cross.T @ h.T + bias + noise
@@ -934,12 +938,17 @@ def test_layouts_grow_with_the_joints():
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 12 * nq + 36 and param_layout(nq).size == 8 * nq + 23
+        assert st.size == 15 * nq + 36 and param_layout(nq).size == 8 * nq + 23
         assert st.cross_covariance == slice(36, 36 + 4 * nq)
         assert (st.t_last, st.valid, st.draw_samples) == (22, 31, 35)
-        # the direction term's blocks were appended: older indices stand
-        assert st.draw_regressor.stop == st.size - 2 * nq
-        assert [b[0] for b in st.blocks[-2:]] == ["q_last", "last_motion"]
+        # the direction term's blocks, then the held kinematics were
+        # appended: older indices stand
+        assert st.draw_regressor.stop == st.size - 5 * nq
+        assert [b[0] for b in st.blocks[-3:]] == [
+            "q_last",
+            "last_motion",
+            "draw_kinematics",
+        ]
 
 
 # ----------------------------------------------------------- noise, gate
