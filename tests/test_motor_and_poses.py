@@ -88,23 +88,49 @@ def test_calibrate_takes_the_damping_from_the_datasheet(paper_arm):
         calibrate(paper_arm, runs, servos=["XL-320", "MX-28"])
 
 
-def test_encoder_flicker_with_a_jumping_reading_is_no_load(paper_arm):
-    # POS(45, 45) held: joint 2 flickers across a tick edge (0.29°) and its
-    # reading jumps by an AX-18A punch (32 units ≈ 0.1 N·m) with each flicker,
-    # zero-mean over the segment
-    n = 200
+def _flickering(arm: ArmModel, n: int = 500) -> Recording:
+    """POS(45, 45) held: joint 2 flickers across a tick edge (0.29°), its
+    acceleration from a quantised Present Speed spikes ±3 rad/s² with each
+    flicker, and its reading jumps by 0.03 N·m (10 AX-18A register units)
+    with it; all zero-mean over the run."""
     pose = np.radians([45.0, 45.0])
-    flick = np.arange(n) % 2
+    flick = np.arange(n) % 2 - 0.5
     q = np.tile(pose, (n, 1))
-    q[:, 1] += np.radians(300 / 1024) * (flick - 0.5)
-    torque = np.tile(paper_arm.joint_torques(pose, payload=PAYLOAD), (n, 1))
-    torque[:, 1] += 0.1 * (flick - 0.5)
+    q[:, 1] += np.radians(300 / 1024) * flick
+    a = np.zeros((n, 2))
+    a[:, 1] = 6.0 * flick
+    torque = np.tile(arm.joint_torques(pose, payload=PAYLOAD), (n, 1))
+    torque[:, 1] += 0.03 * flick
     truth = {"mass": np.full(n, PAYLOAD.mass), "com": np.zeros((n, 3))}
-    rec = Recording(np.arange(n) / 50.0, q, torque, truth=truth)
-    fit = BatchEstimator(paper_arm, com_bounds=CENTRED).fit(rec)
-    # the mean of the two flicker poses' torques differs from the mean pose's
-    # by the second-order term, ~τ''·δ²/8 ≈ 1e-6 N·m: micrograms
+    t = np.arange(n) / 50.0
+    return Recording(t, q, torque, v=np.zeros((n, 2)), a=a, truth=truth)
+
+
+def test_encoder_flicker_with_a_jumping_reading_is_no_load(paper_arm):
+    # with a friction band the segment's bias is common and only the
+    # within-segment co-variation is left: regressed per sample it read 39 g
+    # into the flicker; held at the segment's mean the mean of the two
+    # flicker poses' torques differs from the mean pose's by the second-order
+    # term, ~τ''·δ²/8 ≈ 1e-6 N·m: micrograms
+    band = {n: ServoCalibration(friction=0.03) for n in paper_arm.joint_names}
+    fit = BatchEstimator(paper_arm, band, com_bounds=CENTRED).fit(
+        _flickering(paper_arm)
+    )
     assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-4)
+
+
+def test_online_holds_the_pose_under_encoder_flicker(paper_arm):
+    # with a friction band declared the bias is common within one draw and
+    # what is left to learn from is how the reading co-varies with H: per
+    # sample, the filter read 36 g into the flicker; held at the draw's mean
+    # kinematics it sees a constant load, the random walk's weighting of the
+    # zero-mean jumps leaving about 0.5 g
+    rec = _flickering(paper_arm)
+    band = {n: ServoCalibration(friction=0.03) for n in paper_arm.joint_names}
+    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    last = OnlineEstimator(paper_arm, band, noise_std=0.01, **tuning).run(rec)[-1]
+    assert last.n_rejected == 0
+    assert last.mass == pytest.approx(PAYLOAD.mass, abs=2e-3)
 
 
 def test_hold_static_poses_averages_only_held_segments(paper_arm):
