@@ -41,6 +41,8 @@ PAPER_TABLE_ONE = (
     (0.273, 0.2681, 0.0179, 0.0006, 0.0125),
     (0.360, 0.3557, 0.0120, 0.0080, 0.0015),
 )
+#: Online settling target after a load change [s] (issue 4).
+SETTLING_TARGET = 0.2
 #: The run Table I reports.
 TABLE_ONE_RUN = "A0-90"
 #: Columns of table_one.csv: masses and stds [kg], relative errors [-].
@@ -183,6 +185,37 @@ def format_table_one(rows: list[dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def format_targets(results: list[StageResult], scenarios: dict[str, Scenario]) -> str:
+    """The targets as counts: errors against the paper's, settling after a change.
+
+    A stage's error meets the target at ≤ ⅓ of the paper algorithm's
+    (:func:`summary`); a load change is a stage whose payload mass differs
+    from the one before it in the same run.
+    """
+    rows = summary(results)
+    n = len(rows)
+    batch = sum(r["batch_over_paper"] <= 1 / 3 for r in rows)
+    online = sum(r["online_over_paper"] <= 1 / 3 for r in rows)
+    settling = []
+    for r in rows:
+        stages = scenarios[r["run"]].stages
+        k = next(i for i, st in enumerate(stages) if st.name == r["stage"])
+        if k > 0 and stages[k].payload_mass != stages[k - 1].payload_mass:
+            settling.append(r["online_settling_s"])
+    settling = [math.inf if math.isnan(x) else x for x in settling]
+    fast = sum(x <= SETTLING_TARGET for x in settling)
+    median = sorted(settling)[len(settling) // 2] if settling else math.nan
+    return "\n".join(
+        [
+            "Targets",
+            f"  error ≤ ⅓ of the paper's: batch {batch}/{n} stages, "
+            f"online {online}/{n}",
+            f"  online settling to 5 % within {SETTLING_TARGET} s: "
+            f"{fast}/{len(settling)} load changes (median {median:.2f} s)",
+        ]
+    )
+
+
 def run_demo(
     out_dir,
     *,
@@ -241,4 +274,5 @@ def run_demo(
     ]
     progress(format_results(results))
     progress(format_table_one(rows_one))
+    progress(format_targets(results, runs))
     return DemoResult(results, files, rows_one, time.perf_counter() - started)

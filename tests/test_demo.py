@@ -131,3 +131,14 @@ def test_table_one_running_averages_match_the_paper(demo):
     assert len(result.table_one) == len(TABLE_ONE_TOLERANCE)
     for row, tolerance in zip(result.table_one, TABLE_ONE_TOLERANCE, strict=True):
         assert abs(row["sim_runavg20"] - row["paper_runavg20"]) < tolerance, row
+
+
+def test_targets_count_every_stage_and_each_load_change(demo):
+    _, api_dir, *_, lines, _ = demo
+    _, rows = _rows(api_dir / "summary.csv")
+    batch = sum(float(r["batch_over_paper"]) <= 1 / 3 for r in rows)
+    online = sum(float(r["online_over_paper"]) <= 1 / 3 for r in rows)
+    text = next(line for line in lines if line.startswith("Targets"))
+    assert f"batch {batch}/{len(rows)} stages, online {online}/{len(rows)}" in text
+    # series A adds three loads at each of three poses, series C one; B none
+    assert "/10 load changes" in text
