@@ -15,18 +15,20 @@ from .exceptions import NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
     calibration_list,
-    friction_segments,
-    gls_chi2,
-    gls_normal_equations,
     hold_static_poses,
     identifiable_mask,
     marginal_covariance,
     parameter_jacobian,
     point_mass_parameters,
     regression_data,
-    segment_means,
 )
 from .recording import Recording
+from .segments import (
+    friction_segments,
+    gls_chi2,
+    gls_normal_equations,
+    segment_means,
+)
 
 _IPOPT = {
     "ipopt.print_level": 0,
@@ -45,7 +47,7 @@ class BatchEstimator:
     (m ≥ 0, c inside a box). Its noise model is white noise plus a friction
     bias that a servo holds over a whole static pose (``friction²/3``, a
     uniform bounded bias, shared by the segment's samples, see
-    :func:`~estimator.payload_model.friction_segments`): the fit minimises
+    :func:`~estimator.segments.friction_segments`): the fit minimises
     ``rᵀ Σ⁻¹ r`` for that covariance. Because r is linear in π, this is
     aggregated into a 10×10 quadratic form first: the NLP has 4 variables
     (plus 2 per joint with ``fit_calibration``) whatever the number of

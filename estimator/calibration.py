@@ -18,14 +18,9 @@ from dynamics.servo import (
 )
 
 from .exceptions import NotEnoughData
-from .payload_model import (
-    point_mass_parameters,
-    pose_groups,
-    regression_data,
-    segment_rows,
-    static_segments,
-)
+from .payload_model import point_mass_parameters, regression_data
 from .recording import Recording
+from .segments import pose_groups, segment_rows, static_segments
 
 #: Quantile of |residual| taken as the friction band's half-width: the band
 #: should hold nearly every static reading, but one outlier must not set it.

@@ -17,8 +17,9 @@ import numpy as np
 from dynamics.exceptions import InvalidInput
 
 from .online_layout import param_layout
-from .payload_model import POSE_RESOLUTION, calibration_list
+from .payload_model import calibration_list
 from .recording import MOTION_THRESHOLD
+from .segments import POSE_RESOLUTION
 
 
 @dataclass(frozen=True)

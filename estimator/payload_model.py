@@ -23,6 +23,7 @@ from dynamics.servo import ServoCalibration
 
 from .exceptions import BadShape
 from .recording import Recording
+from .segments import segment_means
 
 #: Pinocchio's order of the inertia entries in π, as (row, column).
 _INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
@@ -135,58 +136,6 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     )
 
 
-#: How far the joints may move and still be at one pose [rad]: a few
-#: encoder ticks (an AX-18A's tick is 0.005 rad), so that a servo hunting
-#: around its goal stays one pose, while a move of the arm starts another.
-POSE_RESOLUTION = 0.02
-
-
-def static_segments(q: np.ndarray, *keys: np.ndarray) -> np.ndarray:
-    """A label per sample (N,): a new one whenever the arm leaves its pose.
-
-    Samples are taken in order; a segment ends when any joint is more than
-    :data:`POSE_RESOLUTION` from where the segment began, or any of ``keys``
-    (e.g. the known load, the run) changes.
-    """
-    labels = np.zeros(len(q), dtype=int)
-    start = 0
-    for k in range(1, len(q)):
-        moved = np.abs(q[k] - q[start]).max() > POSE_RESOLUTION
-        if moved or any(key[k] != key[k - 1] for key in keys):
-            start = k
-            labels[k] = labels[k - 1] + 1
-        else:
-            labels[k] = labels[k - 1]
-    return labels
-
-
-#: Base acceleration [m/s²] and angular velocity [rad/s] beyond which the
-#: UAV shakes the arm enough to re-seat its gears at every sample.
-SHAKING = (0.2, 0.05)
-
-
-def friction_segments(recording) -> np.ndarray:
-    """Segments over which a servo's friction stays put (N,) labels.
-
-    The arm holding a pose on a still UAV keeps its friction: one segment
-    per pose (:func:`static_segments`). A shaking UAV re-seats the gears all
-    the time (the dither that lets slow up-and-down motion average friction
-    out): every such sample is a segment of its own.
-    """
-    labels = static_segments(np.asarray(recording.q))
-    if recording.base is None:
-        return labels
-    base = np.asarray(recording.base)
-    shaking = (np.linalg.norm(base[:, 10:13], axis=1) > SHAKING[0]) | (
-        np.linalg.norm(base[:, 4:7], axis=1) > SHAKING[1]
-    )
-    if not shaking.any():
-        return labels
-    out = labels.copy()
-    out[shaking] = labels.max() + 1 + np.arange(int(shaking.sum()))
-    return np.unique(out, return_inverse=True)[1].reshape(-1)
-
-
 def hold_static_poses(data: RegressionData, labels: np.ndarray) -> RegressionData:
     """``data`` with the arm model held at its mean over each static segment.
 
@@ -209,26 +158,6 @@ def hold_static_poses(data: RegressionData, labels: np.ndarray) -> RegressionDat
     regressor[held] = segment_means(data.regressor, labels)[held]
     arm_torque[held] = segment_means(data.arm_torque, labels)[held]
     return replace(data, regressor=regressor, arm_torque=arm_torque)
-
-
-def pose_groups(q: np.ndarray) -> np.ndarray:
-    """A label per row of q (N, nq) [rad], equal for rows at the same pose.
-
-    A row joins the first group whose first row is within
-    :data:`POSE_RESOLUTION` on every joint (no grid: two rows a hair apart
-    never fall either side of a rounding boundary).
-    """
-    anchors: list[np.ndarray] = []
-    labels = np.empty(len(q), dtype=int)
-    for k, row in enumerate(np.asarray(q, dtype=float)):
-        for g, anchor in enumerate(anchors):
-            if np.abs(row - anchor).max() <= POSE_RESOLUTION:
-                labels[k] = g
-                break
-        else:
-            labels[k] = len(anchors)
-            anchors.append(row)
-    return labels
 
 
 def identifiable_mask(
@@ -282,59 +211,3 @@ def marginal_covariance(
     pinv = np.linalg.pinv(scaled, rcond=rtol**2, hermitian=True)
     cov[np.ix_(live, live)] = pinv / np.outer(scale, scale)
     return cov, float(kept[-1] / kept[0])
-
-
-def segment_rows(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """The mean row of each segment, (G, ...), labels 0 … G−1."""
-    counts = np.bincount(labels)
-    flat = values.reshape(len(values), -1)
-    sums = np.zeros((len(counts), flat.shape[1]))
-    np.add.at(sums, labels, flat)
-    return (sums / counts[:, None]).reshape((len(counts), *values.shape[1:]))
-
-
-def segment_means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """Each row replaced by the mean of its segment's rows (same shape)."""
-    return segment_rows(values, labels)[labels]
-
-
-def gls_chi2(residual, weights, white, held, labels) -> float:
-    """``rᵀ Σ⁻¹ r`` under the model of :func:`gls_normal_equations`."""
-    r = residual * np.sqrt(weights)
-    n = np.bincount(labels).astype(float)[:, None]
-    mean = segment_rows(r, labels)
-    within = np.sum((r - mean[labels]) ** 2 / white[None, :])
-    between = np.sum(n * mean**2 / (white[None, :] + n * held[None, :]))
-    return float(within + between)
-
-
-def gls_normal_equations(design, target, weights, white, held, labels):
-    """Normal equations of least squares with a bias held per segment.
-
-    Per joint j the residuals of one static segment g share a bias of
-    variance ``held_j`` (friction stuck somewhere in its band) on top of
-    white noise of variance ``white_j``: covariance ``white·1 + held·11ᵀ``.
-    Its inverse splits each segment into the scatter around the segment's
-    mean (weight 1/white) and the mean itself (weight n/(white + n·held)),
-    so nothing here cancels numerically.
-
-    Args:
-        design: (N, nq, p) rows. target: (N, nq). weights: (N, nq) per-sample
-            multipliers (robust loss). white, held: (nq,) [N²·m²].
-        labels: (N,) segment of each sample (:func:`static_segments`).
-
-    Returns:
-        (p, p) matrix and (p,) vector: ``H`` and ``g`` of ``½ zᵀHz − gᵀz``.
-    """
-    root = np.sqrt(weights)
-    rows = design * root[:, :, None]
-    values = target * root
-    seg_rows, seg_values = segment_rows(rows, labels), segment_rows(values, labels)
-    d_rows, d_values = rows - seg_rows[labels], values - seg_values[labels]
-    hess = np.einsum("kjp,j,kjl->pl", d_rows, 1.0 / white, d_rows)
-    grad = np.einsum("kjp,j,kj->p", d_rows, 1.0 / white, d_values)
-    n = np.bincount(labels).astype(float)[:, None]
-    seg_weight = n / (white[None, :] + n * held[None, :])  # (G, nq)
-    hess += np.einsum("gjp,gj,gjl->pl", seg_rows, seg_weight, seg_rows)
-    grad += np.einsum("gjp,gj,gj->p", seg_rows, seg_weight, seg_values)
-    return hess, grad
