@@ -134,10 +134,11 @@ STATE_BLOCKS = (
         "d, sign of each joint's last motion (−1, 0, +1; 0 before any) [-]",
     ),
     (
-        "draw_kinematics",
+        "rest_kinematics",
         "3·nq",
-        "mean q [rad], v [rad/s], a [rad/s²] over the draw: the model held there",
+        "mean q [rad], v [rad/s], a [rad/s²] of each joint since it last moved",
     ),
+    ("rest_samples", "nq", "samples in each joint's rest_kinematics mean"),
 )
 
 #: ``output``: the estimate after the step. θ = (m, cx, cy, cz), c = m·c/m.
@@ -177,7 +178,6 @@ PARAM_BLOCKS = (
     ("offset", "nq", "calibration offset [N·m]"),
     ("friction", "nq", "residual friction band half-width (consider bias) [N·m]"),
     ("coulomb", "nq", "Coulomb friction along the last motion, d·coulomb [N·m]"),
-    ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
     ("direction", "nq", "servo sense vs URDF axis (±1)"),
     ("noise_std", "nq", "torque noise σ [N·m]"),
     ("saturation", "nq", "abs(reading) at which it is saturated [N·m] (inf: none)"),
@@ -198,13 +198,16 @@ PARAM_BLOCKS = (
     ("motion_threshold", 1, "travel |q − q_last| that counts as a motion [rad]"),
     ("prior", 4, "π4 before any sample"),
     ("prior_std", 4, "std of the prior, also the reset covariance's"),
+    # appended later: earlier indices stand
+    ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
+    ("rest_speed", 1, "joint speed above which its kinematics are not held [rad/s]"),
 )
 
 OUTPUT = Layout("output", OUTPUT_BLOCKS)
 
 
 def state_layout(nq: int) -> Layout:
-    """Layout of ``state`` for an arm of nq joints (size 15·nq + 36)."""
+    """Layout of ``state`` for an arm of nq joints (size 16·nq + 36)."""
     return Layout("state", STATE_BLOCKS, nq)
 
 
@@ -214,7 +217,7 @@ def input_layout(nq: int) -> Layout:
 
 
 def param_layout(nq: int) -> Layout:
-    """Layout of ``params`` for an arm of nq joints (size 8·nq + 23)."""
+    """Layout of ``params`` for an arm of nq joints (size 8·nq + 24)."""
     return Layout("params", PARAM_BLOCKS, nq)
 
 

@@ -198,13 +198,17 @@ def build_step_function(arm) -> ca.Function:
     cross = ca.if_else(redraw, ca.DM.zeros(4, nq), cross)
     q_ref = ca.if_else(redraw, q, q_ref)
     n_draw = state[st.draw_samples] * (1 - redraw)
-    # -- the arm's kinematics held at their mean over the draw (this sample
-    # in): at a held pose the encoder flickers across a tick edge and the
-    # reading jumps with it, which is the controller, not load; the UAV's
-    # motion, measured by the IMU, stays per sample
+    # -- each joint's kinematics held at their mean since it last moved (its
+    # Schmitt trigger) or the friction re-drew, this sample in: at rest the
+    # encoder flickers across a tick edge and the reading jumps with it,
+    # which is the controller, not load; a joint that moves restarts its
+    # mean at once. The UAV's motion, measured by the IMU, stays per sample.
+    turning = ca.fabs(v) > par[lay_p.rest_speed]
+    n_rest = state[st.rest_samples] * (1 - ca.fmax(ca.fmax(redraw, moving), turning))
+    rest = state[st.rest_kinematics]
     kinematics = ca.vertcat(q, v, a)
-    kin_bar = state[st.draw_kinematics]
-    kin_fit = kin_bar + (kinematics - kin_bar) / (n_draw + 1.0)
+    weight_rest = ca.repmat(1.0 / (n_rest + 1.0), 3, 1)
+    kin_fit = rest + weight_rest * (kinematics - rest)
     q_fit, v_fit, a_fit = kin_fit[:nq], kin_fit[nq : 2 * nq], kin_fit[2 * nq :]
     # -- measurement model: the motor torque less the direction term and
     # what back-EMF takes at this sample's speed
@@ -255,7 +259,6 @@ def build_step_function(arm) -> ca.Function:
     n_draw = n_draw * (1 - change)
     weight = accepted / (n_draw + 1.0)
     y_bar, h_bar = y_bar + weight * (y - y_bar), h_bar + weight * (h - h_bar)
-    kin_bar = kin_bar + weight * (kinematics - kin_bar)
     residual = y - h @ x
     # -- valid (hysteresis) and settled (latched since the last change)
     var_m = cov[0, 0]
@@ -279,7 +282,7 @@ def build_step_function(arm) -> ca.Function:
     new[st.q_ref], new[st.draw_samples] = q_ref, n_draw + accepted
     new[st.draw_torque] = y_bar
     new[st.draw_regressor] = ca.reshape(h_bar.T, 4 * nq, 1)
-    new[st.draw_kinematics] = kin_bar
+    new[st.rest_kinematics], new[st.rest_samples] = kin_fit, n_rest + 1
     new[st.cusum_up], new[st.cusum_down] = up * (1 - change), down * (1 - change)
     new[st.t_last], new[st.started] = safe[lay_in.t], 1.0
     new[st.n_accepted] = state[st.n_accepted] + accepted

@@ -21,6 +21,10 @@ from .payload_model import calibration_list
 from .recording import MOTION_THRESHOLD
 from .segments import POSE_RESOLUTION
 
+#: Joint speed [rad/s] above which the online filter takes a joint's
+#: kinematics per sample rather than held at their mean since it last moved.
+REST_SPEED = 0.1
+
 
 @dataclass(frozen=True)
 class OnlineTuning:
@@ -69,6 +73,13 @@ class OnlineTuning:
             flickering by a tick at rest is no motion, while any real move
             into a pose is. Motion accumulates (a Schmitt trigger), so a slow
             creep is seen once it has gone that far.
+        rest_speed: A joint turning faster than this [rad/s] is moving: its
+            kinematics enter per sample, not held at their mean since it last
+            moved (:mod:`estimator.online_step`). 0.1 rad/s: an AX-18A
+            hunting around its goal buzzes across a tick edge and its Present
+            Speed reads up to seven steps of 0.0116 rad/s (the simulated
+            paper servos at rest), which is still rest; a real move is faster,
+            or travels past ``motion_threshold``, which restarts the mean too.
         prior: π4 before any sample: (m [kg], m·cx, m·cy, m·cz [kg·m]).
         prior_std: Its std: 0.5 kg covers the paper's arm's 0.45 kg limit;
             0.05 kg·m a 0.45 kg load 11 cm off the tool frame.
@@ -89,6 +100,7 @@ class OnlineTuning:
     com_min_mass: float = 0.02
     friction_decorrelation: float = POSE_RESOLUTION  # as the batch fit's poses
     motion_threshold: float = MOTION_THRESHOLD  # as Recording.last_motion
+    rest_speed: float = REST_SPEED
     prior: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     prior_std: tuple[float, float, float, float] = (0.5, 0.05, 0.05, 0.05)
 

@@ -152,3 +152,54 @@ def test_hold_static_poses_averages_only_held_segments(paper_arm):
     np.testing.assert_array_equal(held.regressor[5:], noisy.regressor[5:])
     np.testing.assert_array_equal(held.reading, noisy.reading)
     assert hold_static_poses(noisy, np.arange(10)) is noisy
+
+
+@pytest.mark.parametrize("hz", [3.0, 6.0])
+def test_online_follows_an_arm_moving_inside_one_friction_draw(paper_arm, hz):
+    # POS(45, 45) ± 15 mrad: under the 0.02 rad that re-draws the friction
+    # bias, over the 6 mrad that counts as a motion; exact data, 5 mN·m noise.
+    # Held at a running mean the arm's own motion would be lost (most samples
+    # gated); a joint that moves restarts its mean, so the model follows it.
+    rng = np.random.default_rng(int(hz))
+    t = np.arange(0.0, 10.0, 0.02)
+    w, sense = 2 * np.pi * hz, np.array([1.0, -1.0])
+    q = np.radians([45.0, 45.0]) + 0.015 * np.sin(w * t)[:, None] * sense
+    v = 0.015 * w * np.cos(w * t)[:, None] * sense
+    a = -0.015 * w**2 * np.sin(w * t)[:, None] * sense
+    tau = np.array(
+        [
+            paper_arm.joint_torques(*x, payload=PAYLOAD)
+            for x in zip(q, v, a, strict=True)
+        ]
+    )
+    tau += rng.normal(0.0, 0.005, tau.shape)
+    band = {n: ServoCalibration(friction=0.02) for n in paper_arm.joint_names}
+    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    estimator = OnlineEstimator(paper_arm, band, noise_std=0.005, **tuning)
+    run = estimator.run(Recording(t, q, tau, v=v, a=a))
+    assert run[-1].n_rejected <= 0.03 * len(t)  # the χ² gate's share, and a few
+    assert np.mean([e.valid for e in run]) > 0.95
+    assert abs(run[-1].mass - PAYLOAD.mass) <= 2 * run[-1].mass_std
+
+
+@pytest.mark.parametrize("speed", [0.02, 0.05])
+def test_online_follows_a_slow_creep(paper_arm, speed):
+    # both joints creeping at 0.02 or 0.05 rad/s (under rest_speed), exact
+    # data: the held mean restarts every motion_threshold (6 mrad) of travel,
+    # so it lags by at most 3 mrad, ~3 mN·m of torque: 3 g at worst
+    t = np.arange(0.0, 10.0, 0.02)
+    q = np.radians([20.0, 20.0]) + speed * t[:, None]
+    v, a = np.full_like(q, speed), np.zeros_like(q)
+    tau = np.array(
+        [
+            paper_arm.joint_torques(*x, payload=PAYLOAD)
+            for x in zip(q, v, a, strict=True)
+        ]
+    )
+    band = {n: ServoCalibration(friction=0.02) for n in paper_arm.joint_names}
+    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    run = OnlineEstimator(paper_arm, band, noise_std=0.005, **tuning).run(
+        Recording(t, q, tau, v=v, a=a)
+    )
+    assert run[-1].n_rejected == 0
+    assert np.abs([e.mass - PAYLOAD.mass for e in run[50:]]).max() < 0.003

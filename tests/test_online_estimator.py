@@ -495,8 +495,8 @@ def numpy_filter(arm, params, samples, consider=True):
     variance capped at the prior's by D P D (and C ← D C). Both subtract the
     direction term d·coulomb, d updated before it is used as
     :func:`motion_signs` does (a Schmitt trigger; the params' coulomb and
-    motion_threshold). Both evaluate the arm's model at the mean pose of the
-    draw's samples (this sample in), as the step holds it.
+    motion_threshold). Both evaluate the arm's model with each joint at its
+    mean since it last moved (d set) or the bias re-drew, this sample in.
     """
     lay, nq = param_layout(arm.nq), arm.nq
     coulomb, d, q_last = params[lay.coulomb], np.zeros(nq), None
@@ -513,6 +513,9 @@ def numpy_filter(arm, params, samples, consider=True):
         moved = np.abs(q - q_last) > params[lay.motion_threshold]
         d = np.where(moved, np.sign(q - q_last), d)
         q_last = np.where(moved, q, q_last)
+        if t_last is None:
+            n_rest, q_bar = np.zeros(nq), q
+        n_rest = np.where(moved, 0, n_rest)
         if t_last is not None:
             cov = cov + np.diag(np.square(rates)) * (t - t_last)
         scale = np.minimum(1.0, np.sqrt(np.diag(p0) / np.diag(cov)))
@@ -521,10 +524,10 @@ def numpy_filter(arm, params, samples, consider=True):
             q_ref is None
             or (np.abs(q - q_ref) > params[lay.friction_decorrelation]).any()
         ):
-            cross, q_ref, n_draw, q_bar = np.zeros((4, nq)), q, 0, np.zeros(nq)
-        # the arm's model held at the draw's mean pose, this sample in
-        n_draw += 1
-        q_bar = q_bar + (q - q_bar) / n_draw
+            cross, q_ref, n_rest = np.zeros((4, nq)), q, np.zeros(nq)
+        # each joint held at its mean since it last moved, this sample in
+        n_rest = n_rest + 1
+        q_bar = q_bar + (q - q_bar) / n_rest
         y = tau - d * coulomb - arm.joint_torques(q_bar)
         h = arm.payload_regressor(q_bar)[:, :4]
         nu = y - h @ x
@@ -938,16 +941,17 @@ def test_layouts_grow_with_the_joints():
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 15 * nq + 36 and param_layout(nq).size == 8 * nq + 23
+        assert st.size == 16 * nq + 36 and param_layout(nq).size == 8 * nq + 24
         assert st.cross_covariance == slice(36, 36 + 4 * nq)
         assert (st.t_last, st.valid, st.draw_samples) == (22, 31, 35)
         # the direction term's blocks, then the held kinematics were
         # appended: older indices stand
-        assert st.draw_regressor.stop == st.size - 5 * nq
-        assert [b[0] for b in st.blocks[-3:]] == [
+        assert st.draw_regressor.stop == st.size - 6 * nq
+        assert [b[0] for b in st.blocks[-4:]] == [
             "q_last",
             "last_motion",
-            "draw_kinematics",
+            "rest_kinematics",
+            "rest_samples",
         ]
 
 
