@@ -27,6 +27,7 @@ from .segments import (
     friction_segments,
     gls_chi2,
     gls_normal_equations,
+    rest_windows,
     segment_means,
 )
 
@@ -168,18 +169,25 @@ class BatchEstimator:
         # friction holds each static pose at one draw in its band: a bias
         # shared by the pose's samples (generalised least squares over poses)
         labels = friction_segments(used)
-        data = hold_static_poses(regression_data(self.arm, used), labels)
+        data = regression_data(self.arm, used)
+        if not self.fit_calibration:
+            # the model held at rest (see hold_static_poses); not when the
+            # reading is a regressor too: holding one side only would bias
+            # the gain
+            windows = rest_windows(used.q, used.v, labels)
+            data = hold_static_poses(data, windows)
         held = np.array([cal.friction for cal in self.calibrations]) ** 2 / 3
         cals = self.calibrations
         reading_cal = data.calibrated(cals)
+        rows = None
         if self.fit_calibration:
-            # residual = g∘(dir·reading) + o − motion terms − τ_arm − Y π:
-            # z = (π, g, o); the Coulomb and back-EMF terms stay as calibrated
-            design = np.concatenate(
-                [data.regressor, self._calibration_rows(data)], axis=2
-            )
-            applied = [cal.apply(data.reading[:, j]) for j, cal in enumerate(cals)]
-            target = reading_cal - np.column_stack(applied) - data.arm_torque
+            # residual = g∘(dir·reading − be·v) + o − d·coulomb − τ_arm − Y π
+            # with z = (π, g, o): the back-EMF in reading units (be = damping
+            # / gain), so that it scales with the gain fitted
+            rows = self._calibration_rows(data)
+            design = np.concatenate([data.regressor, rows], axis=2)
+            coulomb = np.array([cal.coulomb for cal in cals])
+            target = -data.last_motion * coulomb - data.arm_torque
         else:
             design, target = data.regressor, reading_cal - data.arm_torque
 
@@ -214,14 +222,15 @@ class BatchEstimator:
                 )
                 x, residual, _, status = self._solve(system, design, target, x)
         noise = _Noise(variance, held, weights, labels)
-        return self._estimate(x, status, data, residual, noise, usable)
+        return self._estimate(x, status, data, residual, noise, usable, rows)
 
     def _calibration_rows(self, data) -> np.ndarray:
         """∂(residual)/∂(gain, offset) per sample: (N, nq, 2 nq)."""
         nq = self.arm.nq
         direction = np.array([cal.direction for cal in self.calibrations])
+        back_emf = np.array([cal.damping / cal.gain for cal in self.calibrations])
         eye = np.broadcast_to(np.eye(nq), (len(data.reading), nq, nq))
-        signed = data.reading * direction
+        signed = data.reading * direction - back_emf * data.velocity
         return np.concatenate([-signed[:, :, None] * eye, -eye], axis=2)
 
     @staticmethod
@@ -340,12 +349,14 @@ class BatchEstimator:
                 step = step / 2
         return x
 
-    def _estimate(self, x, status, data, residual, noise, usable) -> PayloadEstimate:
+    def _estimate(
+        self, x, status, data, residual, noise, usable, rows
+    ) -> PayloadEstimate:
         nq = self.arm.nq
         theta = x[:4]
         sens = data.sensitivity(theta)  # (N, nq, 4)
-        if self.fit_calibration:
-            sens = np.concatenate([sens, self._calibration_rows(data)], axis=2)
+        if rows is not None:  # the calibration's columns, as fitted
+            sens = np.concatenate([sens, rows], axis=2)
         fixed = np.zeros(sens.shape[2], dtype=bool)
         fixed[:4] = self._fixed
         sens[:, :, fixed] = 0.0  # known components carry no uncertainty

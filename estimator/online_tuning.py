@@ -19,11 +19,7 @@ from dynamics.exceptions import InvalidInput
 from .online_layout import param_layout
 from .payload_model import calibration_list
 from .recording import MOTION_THRESHOLD
-from .segments import POSE_RESOLUTION
-
-#: Joint speed [rad/s] above which the online filter takes a joint's
-#: kinematics per sample rather than held at their mean since it last moved.
-REST_SPEED = 0.1
+from .segments import POSE_RESOLUTION, REST_SPEED
 
 
 @dataclass(frozen=True)

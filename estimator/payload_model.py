@@ -23,7 +23,7 @@ from dynamics.servo import ServoCalibration
 
 from .exceptions import BadShape
 from .recording import Recording
-from .segments import segment_means
+from .segments import hold
 
 #: Pinocchio's order of the inertia entries in π, as (row, column).
 _INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
@@ -136,28 +136,25 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     )
 
 
-def hold_static_poses(data: RegressionData, labels: np.ndarray) -> RegressionData:
-    """``data`` with the arm model held at its mean over each static segment.
+def hold_static_poses(data: RegressionData, windows: np.ndarray) -> RegressionData:
+    """``data`` with the arm model held at its mean over each rest window.
 
-    In a segment of several samples (the arm holding a pose on a still UAV,
-    :func:`friction_segments`) the regressor and the arm's torque are
-    replaced by their segment means; the readings keep their jitter (the
-    noise). Within such a segment the joints sit within a few encoder
-    ticks: what varies from sample to sample is the encoder flickering
+    In a window of several samples (the arm at rest, :func:`rest_windows`)
+    the regressor and the arm's torque are replaced by their means; the
+    readings keep their jitter (the noise). At rest the joints sit within a
+    tick or two: what varies from sample to sample is the encoder flickering
     across a tick edge and the derivative noise of Present Speed, and the
     reading jumps with that flicker (an AX-18A's punch) — controller
     behaviour, not load. Regressing the reading's jitter on the model's
     (errors in variables) puts a spurious slope into the mass: at no load
-    about 13 g on the paper's POS(45, 45), against 1 g held.
+    about 13 g on the paper's POS(45, 45), against 1 g held. A moving arm
+    ends a window at once, so its motion is modelled sample by sample.
     """
-    counts = np.bincount(labels)
-    held = counts[labels] > 1
-    if not held.any():
-        return data
-    regressor, arm_torque = data.regressor.copy(), data.arm_torque.copy()
-    regressor[held] = segment_means(data.regressor, labels)[held]
-    arm_torque[held] = segment_means(data.arm_torque, labels)[held]
-    return replace(data, regressor=regressor, arm_torque=arm_torque)
+    return replace(
+        data,
+        regressor=hold(data.regressor, windows),
+        arm_torque=hold(data.arm_torque, windows),
+    )
 
 
 def identifiable_mask(

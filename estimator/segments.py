@@ -10,6 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .recording import MOTION_THRESHOLD
+
+#: Joint speed [rad/s] above which a joint is moving, not at rest: an AX-18A
+#: hunting around its goal buzzes across a tick edge and its Present Speed
+#: reads up to seven steps of 0.0116 rad/s (the simulated paper servos at
+#: rest), which is still rest.
+REST_SPEED = 0.1
+
 #: How far the joints may move and still be at one pose [rad]: a few
 #: encoder ticks (an AX-18A's tick is 0.005 rad), so that a servo hunting
 #: around its goal stays one pose, while a move of the arm starts another.
@@ -136,3 +144,43 @@ def gls_normal_equations(design, target, weights, white, held, labels):
     hess += np.einsum("gjp,gj,gjl->pl", seg_rows, seg_weight, seg_rows)
     grad += np.einsum("gjp,gj,gj->p", seg_rows, seg_weight, seg_values)
     return hess, grad
+
+
+def rest_windows(q: np.ndarray, v: np.ndarray | None, labels: np.ndarray) -> np.ndarray:
+    """Sub-segments of ``labels`` over which the arm is at rest (N,) labels.
+
+    A window ends where any joint has travelled more than
+    :data:`~estimator.recording.MOTION_THRESHOLD` from where it began (more
+    than one tick's flicker) or where a joint turns faster than
+    :data:`REST_SPEED` (that sample is a window of its own), and with every
+    segment of ``labels``. Within a window the arm's model can be held at its
+    mean (:func:`hold`): what varies there is encoder flicker, not motion.
+    """
+    q = np.asarray(q, dtype=float)
+    n = len(q)
+    fast = (
+        np.zeros(n, dtype=bool)
+        if v is None
+        else (np.abs(np.asarray(v, dtype=float)) > REST_SPEED).any(axis=1)
+    )
+    out = np.zeros(n, dtype=int)
+    start = 0
+    for k in range(1, n):
+        new = labels[k] != labels[k - 1] or fast[k] or fast[k - 1]
+        if new or np.abs(q[k] - q[start]).max() > MOTION_THRESHOLD:
+            start = k
+            out[k] = out[k - 1] + 1
+        else:
+            out[k] = out[k - 1]
+    return out
+
+
+def hold(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """``values`` with the rows of each multi-sample segment set to their mean."""
+    counts = np.bincount(labels)
+    held = counts[labels] > 1
+    if not held.any():
+        return values
+    out = np.array(values, dtype=float, copy=True)
+    out[held] = segment_means(values, labels)[held]
+    return out

@@ -151,7 +151,8 @@ def test_hold_static_poses_averages_only_held_segments(paper_arm):
     )
     np.testing.assert_array_equal(held.regressor[5:], noisy.regressor[5:])
     np.testing.assert_array_equal(held.reading, noisy.reading)
-    assert hold_static_poses(noisy, np.arange(10)) is noisy
+    alone = hold_static_poses(noisy, np.arange(10))
+    np.testing.assert_array_equal(alone.regressor, noisy.regressor)
 
 
 @pytest.mark.parametrize("hz", [3.0, 6.0])
@@ -203,3 +204,27 @@ def test_online_follows_a_slow_creep(paper_arm, speed):
     )
     assert run[-1].n_rejected == 0
     assert np.abs([e.mass - PAYLOAD.mass for e in run[50:]]).max() < 0.003
+
+
+def test_fitted_gain_carries_the_back_emf_with_it(paper_arm):
+    # servos of gain 2 reading backwards, their back-EMF 2·back_emf; the fit
+    # starts at gain 1.8 with damping 1.8·back_emf (the datasheet ratio) and
+    # must take the back-EMF along as it moves the gain
+    true = [
+        ServoCalibration(gain=2.0, offset=0.01, direction=-1, damping=2.0 * d)
+        for d in DAMPING
+    ]
+    lift = _lifting(paper_arm, np.zeros(2))
+    load = lift.tau + np.array([c.damping for c in true]) * lift.v
+    reading = np.column_stack([c.invert(load[:, j]) for j, c in enumerate(true)])
+    rec = Recording(lift.t, lift.q, reading, v=lift.v, a=lift.a)
+    start = {
+        n: ServoCalibration(gain=1.8, direction=-1, damping=1.8 * d)
+        for n, d in zip(paper_arm.joint_names, DAMPING, strict=True)
+    }
+    fit = BatchEstimator(
+        paper_arm, start, fit_calibration=True, com_bounds=CENTRED
+    ).fit(rec)
+    # noise-free and exact: the solver's tolerance
+    np.testing.assert_allclose(fit.extras["gain"], 2.0, atol=1e-5)
+    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-5)
