@@ -59,7 +59,9 @@ class ServoModel:
             faster than the joint (J_rotor assumed: ROBOTIS publishes none).
         no_load_speed: Speed at which back-EMF takes the torque to zero
             [rad/s]; ``None`` (default): the spec's datasheet value at 12 V
-            (not scaled with ``voltage``).
+            scaled by ``voltage / 12`` (a DC motor's no-load speed is
+            proportional to its supply, as its stall torque is, so the
+            back-EMF per speed stays the datasheet's).
         voltage: Supply [V].
         load_offset: What Present Load reads at zero duty [register units,
             the motor's sense] (tuned: the zero that the paper's arm
@@ -90,12 +92,13 @@ class ServoModel:
 
     def __post_init__(self) -> None:
         if self.no_load_speed is None:
-            object.__setattr__(self, "no_load_speed", self.spec.no_load_speed)
+            speed = self.spec.no_load_speed * self.voltage / 12.0
+            object.__setattr__(self, "no_load_speed", speed)
         if self.controller not in ("pid", "compliance"):
             raise ScenarioError(
                 "servo.controller", self.controller, "'pid' or 'compliance'"
             )
-        for attr in ("torque_gain", "no_load_speed", "voltage", "compliance_slope"):
+        for attr in ("torque_gain", "voltage", "no_load_speed", "compliance_slope"):
             value = getattr(self, attr)
             if not np.isfinite(value) or value <= 0:
                 raise ScenarioError(f"servo.{attr}", value, "must be > 0")
@@ -139,14 +142,17 @@ class ServoModel:
         """The calibration that maps this servo's reading onto its duty's torque.
 
         The simulated reading is ``−(duty + load_offset)/1024 · stall`` and the
-        joint torque at standstill ``duty · torque_per_duty``, so: gain
-        ``1024 · torque_per_duty / stall`` [-], offset ``−load_offset ·
-        torque_per_duty`` [N·m], direction −1 (friction and noise aside).
+        joint torque ``torque_per_duty · (duty − v · 1023/no_load_speed)``,
+        so: gain ``1024 · torque_per_duty / stall`` [-], offset
+        ``−load_offset · torque_per_duty`` [N·m], direction −1, damping
+        ``torque_per_duty · 1023 / no_load_speed`` [N·m·s/rad] (friction
+        and noise aside).
         """
         return ServoCalibration(
             gain=1024 * self.torque_per_duty / self.stall_torque,
             offset=-self.load_offset * self.torque_per_duty,
             direction=-1,
+            damping=self.torque_per_duty * DUTY_MAX / self.no_load_speed,
         )
 
 

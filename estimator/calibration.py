@@ -157,7 +157,8 @@ def calibrate(
     Include no-load runs and several poses: the gain is fixed by how the
     torque varies, the offset by its level. Given the servos, each joint's
     ``damping`` (the motor's back-EMF) is ``gain · spec.back_emf``, from the
-    datasheet: static segments hold too little motion to fit it.
+    datasheet (static segments hold too little motion to fit it), and the
+    fit is on the reading less it.
 
     Args:
         arm: The arm model.
@@ -201,20 +202,30 @@ def calibrate(
         raise NotEnoughData(
             2, labels.max(initial=-1) + 1, "static segments (pose, load)"
         )
-    seg_reading, seg_model = segment_rows(reading, labels), segment_rows(model, labels)
+    seg_model = segment_rows(model, labels)
     seg_motion = segment_rows(motion, labels)
-    fitted = [
-        _fit_joint(seg_reading[:, j], seg_model[:, j], seg_motion[:, j])
-        for j in range(arm.nq)
-    ]
-    fitted = [
-        replace(cal, damping=cal.gain * be)
-        for cal, be in zip(fitted, back_emf, strict=True)
-    ]
-    # the reading less what back-EMF takes, in reading units (servo sense)
-    direction = np.array([cal.direction for cal in fitted])
-    effective = reading - direction * back_emf * speed
-    jitter = effective - segment_rows(effective, labels)[labels]
+
+    def fit(readings):
+        seg = segment_rows(readings, labels)
+        cals = [
+            _fit_joint(seg[:, j], seg_model[:, j], seg_motion[:, j])
+            for j in range(arm.nq)
+        ]
+        return seg, cals
+
+    seg_reading, fitted = fit(reading)
+    effective = reading
+    if back_emf.any():
+        # fitted again on the reading less what back-EMF takes, in reading
+        # units (servo sense: the first fit gives each joint's direction)
+        direction = np.array([cal.direction for cal in fitted])
+        effective = reading - direction * back_emf * speed
+        seg_reading, fitted = fit(effective)
+        fitted = [
+            replace(cal, damping=cal.gain * be)
+            for cal, be in zip(fitted, back_emf, strict=True)
+        ]
+    jitter = effective - seg_reading[labels]
     gains = np.array([cal.gain for cal in fitted])
     dof = max(len(reading) - len(seg_reading), 1)  # one mean per segment spent
     noise_std = gains * np.sqrt(np.sum(jitter**2, axis=0) / dof)  # [N·m], joint

@@ -126,6 +126,32 @@ def test_measurement_noise_is_one_register_unit():
     np.testing.assert_allclose(noise, expected)
 
 
+@pytest.mark.parametrize(
+    ("servo", "volts"),
+    [(mx28, 11.1), (mx28, 12.0), (mx28, 14.8), (ax18a, 9.6), (ax18a, 12.0)],
+)
+def test_simulated_back_emf_is_the_datasheets_at_any_supply(servo, volts):
+    # stall torque and no-load speed both scale with the supply, so the
+    # estimators' gain · back_emf is the motor's loss per speed: to 1 %, how
+    # far the datasheet's stall torques are from proportional (MX-28: 2.3,
+    # 2.5, 3.1 N·m at 11.1, 12, 14.8 V), and 1023 vs 1024 steps full scale
+    model = servo(voltage=volts)
+    assert model.no_load_speed == pytest.approx(
+        model.spec.no_load_speed * volts / 12, rel=1e-12
+    )
+    exact = model.exact_calibration()
+    expected = exact.gain * model.spec.back_emf * 1023 / 1024
+    assert exact.damping == pytest.approx(expected, rel=0.01)
+    if volts == 12.0:
+        assert exact.damping == pytest.approx(expected, rel=1e-12)
+
+
+def test_bad_supply_is_refused_naming_it():
+    with pytest.raises(ScenarioError) as err:
+        mx28(voltage=float("nan"))
+    assert err.value.field == "servo.voltage"
+
+
 def test_bad_servo_value_is_refused_naming_the_field():
     # (the scenario's own fields: test_scenarios.py)
     with pytest.raises(ScenarioError) as err:
