@@ -143,7 +143,9 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     arm = _arm(args)
-    servos = None if args.servos is None else args.servos.split(",")
+    servos = (
+        None if args.servos is None else [s.strip() for s in args.servos.split(",")]
+    )
     recordings = [Recording.load(path) for path in args.recordings]
     result = calibrate(arm, recordings, servos=servos)
     result.save(args.out)

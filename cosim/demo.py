@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import statistics
 import tempfile
 import time
 import warnings
@@ -185,26 +186,27 @@ def format_table_one(rows: list[dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def format_targets(results: list[StageResult], scenarios: dict[str, Scenario]) -> str:
+def format_targets(results: list[StageResult]) -> str:
     """The targets as counts: errors against the paper's, settling after a change.
 
     A stage's error meets the target at ≤ ⅓ of the paper algorithm's
     (:func:`summary`); a load change is a stage whose payload mass differs
-    from the one before it in the same run.
+    from the one before it in the same run (``results`` in stage order).
     """
     rows = summary(results)
     n = len(rows)
     batch = sum(r["batch_over_paper"] <= 1 / 3 for r in rows)
     online = sum(r["online_over_paper"] <= 1 / 3 for r in rows)
     settling = []
-    for r in rows:
-        stages = scenarios[r["run"]].stages
-        k = next(i for i, st in enumerate(stages) if st.name == r["stage"])
-        if k > 0 and stages[k].payload_mass != stages[k - 1].payload_mass:
+    previous = {}  # run → the payload mass of its last stage seen [kg]
+    for r in rows:  # in each run's stage order
+        mass = r["truth_kg"]
+        if r["run"] in previous and mass != previous[r["run"]]:
             settling.append(r["online_settling_s"])
+        previous[r["run"]] = mass
     settling = [math.inf if math.isnan(x) else x for x in settling]
     fast = sum(x <= SETTLING_TARGET for x in settling)
-    median = sorted(settling)[len(settling) // 2] if settling else math.nan
+    median = statistics.median(settling) if settling else math.nan
     return "\n".join(
         [
             "Targets",
@@ -274,5 +276,5 @@ def run_demo(
     ]
     progress(format_results(results))
     progress(format_table_one(rows_one))
-    progress(format_targets(results, runs))
+    progress(format_targets(results))
     return DemoResult(results, files, rows_one, time.perf_counter() - started)

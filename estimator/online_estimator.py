@@ -73,7 +73,10 @@ class OnlineEstimator:
             filter considers it (see :mod:`estimator.online_step`), so the
             reported std includes what it can do to the estimate and stops
             shrinking at one pose; moving by more than
-            ``friction_decorrelation`` re-draws it.
+            ``friction_decorrelation`` re-draws it. Its ``damping``
+            [N·m·s/rad] is the motor's back-EMF: ``damping·v`` is taken off
+            each reading, v the sample's joint velocity (none given: zero,
+            nothing taken off).
         noise_std: White torque noise σ per joint, scalar or (nq,) [N·m],
             > 0 (not the friction band: that is ``calibration``'s).
         saturation: (nq,) limit of a reading [N·m]; a reading with
@@ -170,7 +173,8 @@ class OnlineEstimator:
             q: Joint angles (nq,) [rad].
             tau: Servo torque readings (nq,) [N·m], datasheet-converted,
                 servo sense, before calibration.
-            v: Joint velocities (nq,) [rad/s]; None for zero.
+            v: Joint velocities (nq,) [rad/s]; None for zero (then the
+                calibration's back-EMF term is zero too).
             a: Joint accelerations (nq,) [rad/s²]; None for zero.
             base: The UAV's motion (:class:`BaseMotion`); None for hover.
         """

@@ -118,7 +118,7 @@ STATE_BLOCKS = (
     ("settled", 1, "settled flag (0/1)"),
     ("t_change", 1, "time of the last change [s], NaN before one"),
     ("residual_rms", 1, "RMS of y − H π4 after the last processed sample [N·m]"),
-    ("draw_samples", 1, "accepted samples since the friction bias's last re-draw"),
+    ("draw_samples", 1, "accepted samples since the bias's re-draw or a change"),
     (
         "cross_covariance",
         "4·nq",

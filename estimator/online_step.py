@@ -13,16 +13,17 @@ Measurement, per sample::
 
 with ``τ_cal = direction·gain·reading + offset`` per joint (the reading is
 the controller's duty; ``damping·v`` is what back-EMF takes from the motor's
-torque at speed v), (q̄, v̄, ā) the arm's kinematics averaged over the
-friction bias's current draw (below; this sample included) and H the twin's
-regressor there. Held, not per sample: at a held pose the encoder flickers
-across a tick edge and the reading jumps with it (an AX-18A's punch), which
-is the controller, not load, and a filter that regressed one on the other
-would read a spurious mass into it (errors in variables); the UAV's motion,
-measured by the IMU, stays per sample. H is the regressor's first four
-columns (the inertia columns, the payload's own
-rotational inertia, are neglected: small against the arm's lever, and static
-poses do not excite them). ε ~ N(0, Rσ), ``Rσ = diag(σ_j²)`` [N·m²], is
+torque at speed v), (q̄, v̄, ā) each joint's kinematics averaged since it
+last moved (travelled past ``motion_threshold`` or turned faster than
+``rest_speed``) or the friction bias re-drew (below), this sample included,
+and H the twin's regressor there. Held, not per sample: at rest the encoder
+flickers across a tick edge and the reading jumps with it (an AX-18A's
+punch), which is the controller, not load, and a filter that regressed one
+on the other would read a spurious mass into it (errors in variables); the
+UAV's motion, measured by the IMU, stays per sample. H is the regressor's
+first four columns (the inertia columns, the payload's own rotational
+inertia, are neglected: small against the arm's lever, and static poses do
+not excite them). ε ~ N(0, Rσ), ``Rσ = diag(σ_j²)`` [N·m²], is
 white. Gear friction enters twice, as a known and as an unknown part:
 
 * The direction term ``d·coulomb`` (nq, elementwise) is its systematic,
@@ -62,10 +63,11 @@ turn average the friction out. With friction 0, C stays 0: a plain KF.
 Per step: bad input (event table in :mod:`estimator.online_layout`, which
 also lays out the four flat vectors) leaves the state as it was but for the
 flagged counter (q_last and d included: a flagged q is not a motion; a
-gated sample's q is, its torque being the outlier). Otherwise update d and
-q_last; predict ``P += Q·dt`` (each variance capped at the prior's by a
-congruence D P D, C ← D C, which keeps the joint covariance of (π4, b) PSD,
-so the never-observed offset along the joint axes stays bounded); re-draw
+gated sample's q is, its torque being the outlier). Otherwise update d,
+q_last and each joint's held kinematics; predict ``P += Q·dt`` (each
+variance capped at the prior's by a congruence D P D, C ← D C, which keeps
+the joint covariance of (π4, b) PSD, so the never-observed offset along the
+joint axes stays bounded); re-draw
 the bias if the arm moved (the first sample sets q_ref);
 innovation ν, S as above (a reading inside the band is no outlier),
 ``NIS = νᵀ S⁻¹ ν``, test ratio NIS/gate. A two-sided CUSUM runs on z, the

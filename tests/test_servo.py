@@ -312,9 +312,22 @@ def test_save_load_round_trip(tmp_path):
     save_calibration(path, cals)
     document = json.loads(path.read_text())
     assert document["format"] == "skyscale-servo-calibration"
-    assert document["version"] == 1
+    assert document["version"] == 2
     assert load_calibration(path) == cals
     assert load_calibration(str(path)) == cals
+
+
+def test_version_one_files_still_load(tmp_path):
+    # written before the Coulomb and damping terms: they default to 0
+    joint = {"gain": 2.4, "offset": 0.0, "friction": 0.05, "direction": -1}
+    document = {
+        "format": "skyscale-servo-calibration",
+        "version": 1,
+        "joints": {"joint1": joint},
+    }
+    loaded = load_calibration(_write(tmp_path / "v1.json", document))
+    assert loaded == {"joint1": ServoCalibration(**joint)}
+    assert loaded["joint1"].damping == loaded["joint1"].coulomb == 0.0
 
 
 def _write(path, document):
@@ -324,9 +337,9 @@ def _write(path, document):
 
 def test_load_rejects_bad_files(tmp_path):
     good = {"format": "skyscale-servo-calibration", "version": 1, "joints": {}}
-    with pytest.raises(InvalidInput, match=r"version.*2") as info:
-        load_calibration(_write(tmp_path / "v2.json", {**good, "version": 2}))
-    assert info.value.value == 2
+    with pytest.raises(InvalidInput, match=r"version.*3") as info:
+        load_calibration(_write(tmp_path / "v3.json", {**good, "version": 3}))
+    assert info.value.value == 3
     with pytest.raises(InvalidInput, match="other-format"):
         load_calibration(
             _write(tmp_path / "f.json", {**good, "format": "other-format"})

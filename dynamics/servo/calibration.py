@@ -15,7 +15,9 @@ from dynamics.exceptions import InvalidInput
 from .spec import _finite, _out
 
 _FILE_FORMAT = "skyscale-servo-calibration"
-_FILE_VERSION = 1
+#: Version written; version 1 (before the Coulomb and damping terms) reads too.
+_FILE_VERSION = 2
+_READ_VERSIONS = (1, 2)
 _REAL_TYPES = (int, float, np.integer, np.floating)
 
 
@@ -169,8 +171,8 @@ def load_calibration(path) -> dict[str, ServoCalibration]:
         reason = f"not a calibration file; expected {_FILE_FORMAT!r}"
         raise InvalidInput(f"{where}:format", document.get("format"), reason)
     version = document.get("version")
-    if isinstance(version, bool) or version != _FILE_VERSION:
-        reason = f"unsupported version; expected {_FILE_VERSION}"
+    if isinstance(version, bool) or version not in _READ_VERSIONS:
+        reason = f"unsupported version; expected one of {_READ_VERSIONS}"
         raise InvalidInput(f"{where}:version", version, reason)
     joints = document.get("joints")
     if not isinstance(joints, dict):
