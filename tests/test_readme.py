@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -39,3 +40,24 @@ def test_readme_examples_print_what_they_say():
                 exec(code, namespace)
             else:
                 assert repr(eval(code, namespace)) == shown, code
+
+
+def _demo_rows() -> list[str]:
+    """The stage rows the README quotes from ``skyscale demo``."""
+    text = README.read_text()
+    block = text[text.index("`skyscale demo` fits") :]
+    block = re.search(r"```\n(.*?)```", block, flags=re.S).group(1)
+    return [line for line in block.splitlines() if "|" in line and "truth" not in line]
+
+
+@pytest.mark.slow
+def test_readme_demo_rows_are_what_the_demo_prints(tmp_path):
+    from cosim.demo import run_demo
+
+    printed: list[str] = []
+    run_demo(tmp_path, progress=printed.append)
+    lines = "\n".join(printed).splitlines()
+    rows = _demo_rows()
+    assert rows
+    for row in rows:
+        assert row in lines, row
