@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 #: Below this speed a joint counts as at rest [rad/s].
-REST_SPEED = 1e-4
+STUCK_SPEED = 1e-4
 
 
 def _inverse(mass: np.ndarray) -> np.ndarray:
@@ -41,7 +41,7 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
     """
     inverse = _inverse(mass)
     free = v + dt * (inverse @ force)  # velocities with no friction
-    moving = np.abs(v) >= REST_SPEED
+    moving = np.abs(v) >= STUCK_SPEED
     friction = np.where(moving, -coulomb * np.sign(v), 0.0)
     stuck = ~moving
     while stuck.any():
@@ -64,6 +64,6 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
         friction[held[k]] = np.sign(needed[k]) * coulomb[held[k]]
     v_next = free + dt * (inverse @ friction)
     # a sliding joint that friction would push through zero stops instead
-    crossed = (np.abs(v) >= REST_SPEED) & (v * v_next < 0)
+    crossed = (np.abs(v) >= STUCK_SPEED) & (v * v_next < 0)
     v_next[crossed] = 0.0
     return friction, v_next, stuck

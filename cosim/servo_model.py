@@ -91,6 +91,11 @@ class ServoModel:
     latency: float = 0.0
 
     def __post_init__(self) -> None:
+        low, high = self.spec.voltage_range
+        if not low <= self.voltage <= high:  # NaN fails too
+            raise ScenarioError(
+                "servo.voltage", self.voltage, f"must be in [{low}, {high}] V"
+            )
         if self.no_load_speed is None:
             speed = self.spec.no_load_speed * self.voltage / 12.0
             object.__setattr__(self, "no_load_speed", speed)

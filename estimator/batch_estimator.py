@@ -73,7 +73,10 @@ class BatchEstimator:
         loss: ``"l2"`` or ``"huber"``.
         huber_delta: Huber threshold in noise standard deviations.
         fit_calibration: Also fit each joint's gain and offset (the direction
-            of the given calibration is kept).
+            of the given calibration is kept, and its back-EMF per reading
+            unit, ``damping / gain``, so that the damping follows the gain).
+            The readings are then regressors themselves, so the arm model is
+            not held at rest (holding one side only would bias the gain).
         valid_mass_std: ``valid`` needs the mass's std below this [kg]: an
             identifiable but ill-conditioned mass is not one to fly with.
     """

@@ -217,10 +217,17 @@ def calibrate(
     effective = reading
     if back_emf.any():
         # fitted again on the reading less what back-EMF takes, in reading
-        # units (servo sense: the first fit gives each joint's direction)
-        direction = np.array([cal.direction for cal in fitted])
-        effective = reading - direction * back_emf * speed
-        seg_reading, fitted = fit(effective)
+        # units (servo sense: the fit before gives each joint's direction)
+        for _ in range(3):
+            direction = np.array([cal.direction for cal in fitted])
+            effective = reading - direction * back_emf * speed
+            seg_reading, fitted = fit(effective)
+            if all(c.direction == d for c, d in zip(fitted, direction, strict=True)):
+                break
+        else:
+            raise NotEnoughData(
+                2, 1, "each joint's direction flips with the back-EMF taken out"
+            )
         fitted = [
             replace(cal, damping=cal.gain * be)
             for cal, be in zip(fitted, back_emf, strict=True)

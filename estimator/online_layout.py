@@ -138,7 +138,7 @@ STATE_BLOCKS = (
         "3·nq",
         "mean q [rad], v [rad/s], a [rad/s²] of each joint since it last moved",
     ),
-    ("rest_samples", "nq", "samples in each joint's rest_kinematics mean"),
+    ("rest_samples", "3·nq", "samples in each entry's rest_kinematics mean"),
 )
 
 #: ``output``: the estimate after the step. θ = (m, cx, cy, cz), c = m·c/m.
@@ -198,7 +198,7 @@ PARAM_BLOCKS = (
     ("motion_threshold", 1, "travel |q − q_last| that counts as a motion [rad]"),
     ("prior", 4, "π4 before any sample"),
     ("prior_std", 4, "std of the prior, also the reset covariance's"),
-    # appended later: earlier indices stand
+    # appended after the first landed layout (issue 3): its indices stand
     ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
     ("rest_speed", 1, "joint speed above which its kinematics are not held [rad/s]"),
 )
@@ -207,7 +207,7 @@ OUTPUT = Layout("output", OUTPUT_BLOCKS)
 
 
 def state_layout(nq: int) -> Layout:
-    """Layout of ``state`` for an arm of nq joints (size 16·nq + 36)."""
+    """Layout of ``state`` for an arm of nq joints (size 18·nq + 36)."""
     return Layout("state", STATE_BLOCKS, nq)
 
 

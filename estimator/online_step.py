@@ -14,17 +14,17 @@ Measurement, per sample::
 with ``τ_cal = direction·gain·reading + offset`` per joint (the reading is
 the controller's duty; ``damping·v`` is what back-EMF takes from the motor's
 torque at speed v), (q̄, v̄, ā) each joint's kinematics averaged since it
-last moved (travelled past ``motion_threshold`` or turned faster than
-``rest_speed``) or the friction bias re-drew (below), this sample included,
-and H the twin's regressor there. Held, not per sample: at rest the encoder
-flickers across a tick edge and the reading jumps with it (an AX-18A's
-punch), which is the controller, not load, and a filter that regressed one
-on the other would read a spurious mass into it (errors in variables); the
-UAV's motion, measured by the IMU, stays per sample. H is the regressor's
-first four columns (the inertia columns, the payload's own rotational
-inertia, are neglected: small against the arm's lever, and static poses do
-not excite them). ε ~ N(0, Rσ), ``Rσ = diag(σ_j²)`` [N·m²], is
-white. Gear friction enters twice, as a known and as an unknown part:
+last moved, this sample included (turning faster than ``rest_speed`` or a
+re-draw of the friction bias, below, restarts all three; travel past
+``motion_threshold`` restarts q̄), and H the twin's regressor there. Held,
+not per sample: at rest the encoder flickers across a tick edge and the
+reading jumps with it (an AX-18A's punch), which is the controller, not
+load, and a filter that regressed one on the other would read a spurious
+mass into it (errors in variables); the UAV's motion, measured by the IMU,
+stays per sample. H is the regressor's first four columns (the inertia
+columns, the payload's own rotational inertia, are neglected: small against
+the arm's lever, and static poses do not excite them). ε ~ N(0, Rσ),
+``Rσ = diag(σ_j²)`` [N·m²], is white. Gear friction enters twice, as a known and as an unknown part:
 
 * The direction term ``d·coulomb`` (nq, elementwise) is its systematic,
   sign-known part. A joint that came to rest moving in direction d keeps the
@@ -200,17 +200,22 @@ def build_step_function(arm) -> ca.Function:
     cross = ca.if_else(redraw, ca.DM.zeros(4, nq), cross)
     q_ref = ca.if_else(redraw, q, q_ref)
     n_draw = state[st.draw_samples] * (1 - redraw)
-    # -- each joint's kinematics held at their mean since it last moved (its
-    # Schmitt trigger) or the friction re-drew, this sample in: at rest the
-    # encoder flickers across a tick edge and the reading jumps with it,
-    # which is the controller, not load; a joint that moves restarts its
-    # mean at once. The UAV's motion, measured by the IMU, stays per sample.
+    # -- each joint's kinematics held at their mean over the samples since
+    # it last moved, this sample in (gated ones too: their kinematics are
+    # sound, their torque the outlier). At rest the encoder flickers across
+    # a tick edge and the reading jumps with it, which is the controller, not
+    # load. Turning faster than rest_speed (or a re-draw) restarts the mean
+    # of q, v and a; travel past motion_threshold restarts that of q only,
+    # as v and a decoded from Present Speed at such a step are noise-like.
+    # The UAV's motion, measured by the IMU, stays per sample.
     turning = ca.fabs(v) > par[lay_p.rest_speed]
-    n_rest = state[st.rest_samples] * (1 - ca.fmax(ca.fmax(redraw, moving), turning))
+    restart_rates = ca.fmax(redraw, turning)
+    restart_angles = ca.fmax(restart_rates, moving)
+    restart = ca.vertcat(restart_angles, restart_rates, restart_rates)
+    n_rest = state[st.rest_samples] * (1 - restart)
     rest = state[st.rest_kinematics]
     kinematics = ca.vertcat(q, v, a)
-    weight_rest = ca.repmat(1.0 / (n_rest + 1.0), 3, 1)
-    kin_fit = rest + weight_rest * (kinematics - rest)
+    kin_fit = rest + (kinematics - rest) / (n_rest + 1.0)
     q_fit, v_fit, a_fit = kin_fit[:nq], kin_fit[nq : 2 * nq], kin_fit[2 * nq :]
     # -- measurement model: the motor torque less the direction term and
     # what back-EMF takes at this sample's speed

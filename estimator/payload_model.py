@@ -139,8 +139,9 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
 def hold_static_poses(data: RegressionData, windows: np.ndarray) -> RegressionData:
     """``data`` with the arm model held at its mean over each rest window.
 
-    In a window of several samples (the arm at rest, :func:`rest_windows`)
-    the regressor and the arm's torque are replaced by their means; the
+    In a window of several samples (the arm at rest,
+    :func:`~estimator.segments.rest_windows`) the regressor and the arm's
+    torque are replaced by their means; the
     readings keep their jitter (the noise). At rest the joints sit within a
     tick or two: what varies from sample to sample is the encoder flickering
     across a tick edge and the derivative noise of Present Speed, and the

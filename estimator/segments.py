@@ -3,7 +3,9 @@
 A servo's gear friction stays put while its joint holds still and re-seats
 when it moves: samples are cut into segments over which it is constant
 (:func:`static_segments`, :func:`friction_segments`), and the fits treat it
-as a bias shared within a segment (:func:`gls_normal_equations`).
+as a bias shared within a segment (:func:`gls_normal_equations`). Within a
+segment, rest windows (:func:`rest_windows`) are where the arm model can be
+held at its mean (:func:`hold`).
 """
 
 from __future__ import annotations

@@ -109,7 +109,7 @@ def _flickering(arm: ArmModel, n: int = 500) -> Recording:
 def test_encoder_flicker_with_a_jumping_reading_is_no_load(paper_arm):
     # with a friction band the segment's bias is common and only the
     # within-segment co-variation is left: regressed per sample it read 39 g
-    # into the flicker; held at the segment's mean the mean of the two
+    # into the flicker; held over the rest window the mean of the two
     # flicker poses' torques differs from the mean pose's by the second-order
     # term, ~τ''·δ²/8 ≈ 1e-6 N·m: micrograms
     band = {n: ServoCalibration(friction=0.03) for n in paper_arm.joint_names}
@@ -122,9 +122,9 @@ def test_encoder_flicker_with_a_jumping_reading_is_no_load(paper_arm):
 def test_online_holds_the_pose_under_encoder_flicker(paper_arm):
     # with a friction band declared the bias is common within one draw and
     # what is left to learn from is how the reading co-varies with H: per
-    # sample, the filter read 36 g into the flicker; held at the draw's mean
-    # kinematics it sees a constant load, the random walk's weighting of the
-    # zero-mean jumps leaving about 0.5 g
+    # sample, the filter read 36 g into the flicker; with the kinematics held
+    # at their mean since the joint last moved it sees a constant load, the
+    # random walk's weighting of the zero-mean jumps leaving about 0.5 g
     rec = _flickering(paper_arm)
     band = {n: ServoCalibration(friction=0.03) for n in paper_arm.joint_names}
     tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
@@ -228,3 +228,48 @@ def test_fitted_gain_carries_the_back_emf_with_it(paper_arm):
     # noise-free and exact: the solver's tolerance
     np.testing.assert_allclose(fit.extras["gain"], 2.0, atol=1e-5)
     assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-5)
+
+
+def test_online_rest_means_restart_as_documented(paper_arm):
+    # the held kinematics against their definition, over a random walk of
+    # flicker, steps past motion_threshold, jumps past the re-draw, and
+    # speeds under and over rest_speed; a flagged sample changes nothing
+    from estimator.online_layout import param_layout, state_layout
+
+    rng = np.random.default_rng(11)
+    n, nq = 400, paper_arm.nq
+    est = OnlineEstimator(paper_arm, noise_std=0.01)
+    lay, st = param_layout(nq), state_layout(nq)
+    threshold = est.params[lay.motion_threshold]
+    decorrelation = est.params[lay.friction_decorrelation]
+    rest_speed = est.params[lay.rest_speed]
+    moves = rng.choice([0.0, 0.002, -0.002, 0.008, -0.008, 0.03], (n, nq))
+    q = np.radians([45.0, 45.0]) + np.cumsum(moves, axis=0) * 0.5
+    v = rng.normal(0.0, 0.05, (n, nq)) * np.where(rng.random((n, nq)) < 0.1, 5, 1)
+    a = rng.normal(0.0, 0.5, (n, nq))
+    count, mean = np.zeros(3 * nq), np.zeros(3 * nq)
+    q_last = q_ref = None
+    for k in range(n):
+        tau = paper_arm.joint_torques(q[k], v[k], a[k], payload=PAYLOAD)
+        if k % 37 == 5:  # flagged: the state stays
+            before = est.state
+            est.update(k * 0.02, q[k], [np.nan, 0.0], v=v[k], a=a[k])
+            np.testing.assert_array_equal(
+                est.state[st.rest_kinematics], before[st.rest_kinematics]
+            )
+            continue
+        est.update(k * 0.02, q[k], tau, v=v[k], a=a[k])
+        if q_last is None:
+            q_last, q_ref, redraw, moving = q[k], q[k], True, np.zeros(nq, bool)
+        else:
+            moving = np.abs(q[k] - q_last) > threshold
+            q_last = np.where(moving, q[k], q_last)
+            redraw = bool((np.abs(q[k] - q_ref) > decorrelation).any())
+            q_ref = q[k] if redraw else q_ref
+        rates = (np.abs(v[k]) > rest_speed) | redraw
+        restart = np.r_[rates | moving, rates, rates]
+        count = np.where(restart, 0, count)
+        mean = mean + (np.r_[q[k], v[k], a[k]] - mean) / (count + 1)
+        count = count + 1
+        np.testing.assert_allclose(est.state[st.rest_kinematics], mean, atol=1e-12)
+        np.testing.assert_array_equal(est.state[st.rest_samples], count)

@@ -941,12 +941,22 @@ def test_layouts_grow_with_the_joints():
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 16 * nq + 36 and param_layout(nq).size == 8 * nq + 24
+        assert st.size == 18 * nq + 36 and param_layout(nq).size == 8 * nq + 24
+        # params appended since the first landed layout (which ended with
+        # prior_std, 7·nq + 23 entries): its indices stand
+        par = param_layout(nq)
+        index = np.arange(par.size)
+        assert np.ravel(index[par.gain]).tolist() == list(range(nq))
+        assert index[par.prior_std].tolist() == list(range(7 * nq + 19, 7 * nq + 23))
+        assert np.ravel(index[par.damping]).tolist() == list(
+            range(7 * nq + 23, 8 * nq + 23)
+        )
+        assert index[par.rest_speed] == 8 * nq + 23
         assert st.cross_covariance == slice(36, 36 + 4 * nq)
         assert (st.t_last, st.valid, st.draw_samples) == (22, 31, 35)
         # the direction term's blocks, then the held kinematics were
         # appended: older indices stand
-        assert st.draw_regressor.stop == st.size - 6 * nq
+        assert st.draw_regressor.stop == st.size - 8 * nq
         assert [b[0] for b in st.blocks[-4:]] == [
             "q_last",
             "last_motion",

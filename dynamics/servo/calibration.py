@@ -15,7 +15,8 @@ from dynamics.exceptions import InvalidInput
 from .spec import _finite, _out
 
 _FILE_FORMAT = "skyscale-servo-calibration"
-#: Version written; version 1 (before the Coulomb and damping terms) reads too.
+#: Version written (2 marks files that may hold ``damping``); version 1 reads
+#: too, with or without ``coulomb``.
 _FILE_VERSION = 2
 _READ_VERSIONS = (1, 2)
 _REAL_TYPES = (int, float, np.integer, np.floating)
