@@ -24,7 +24,8 @@ mass into it (errors in variables); the UAV's motion, measured by the IMU,
 stays per sample. H is the regressor's first four columns (the inertia
 columns, the payload's own rotational inertia, are neglected: small against
 the arm's lever, and static poses do not excite them). ε ~ N(0, Rσ),
-``Rσ = diag(σ_j²)`` [N·m²], is white. Gear friction enters twice, as a known and as an unknown part:
+``Rσ = diag(σ_j²)`` [N·m²], is white. Gear friction enters twice, as a
+known and as an unknown part:
 
 * The direction term ``d·coulomb`` (nq, elementwise) is its systematic,
   sign-known part. A joint that came to rest moving in direction d keeps the
