@@ -154,9 +154,10 @@ def rest_windows(q: np.ndarray, v: np.ndarray | None, labels: np.ndarray) -> np.
     A window ends where any joint has travelled more than
     :data:`~estimator.recording.MOTION_THRESHOLD` from where it began (more
     than one tick's flicker) or where a joint turns faster than
-    :data:`REST_SPEED` (that sample is a window of its own), and with every
-    segment of ``labels``. Within a window the arm's model can be held at its
-    mean (:func:`hold`): what varies there is encoder flicker, not motion.
+    :data:`REST_SPEED` (a new window starts there, as the online filter's
+    held mean restarts), and with every segment of ``labels``. Within a
+    window the arm's model can be held at its mean (:func:`hold`): what
+    varies there is encoder flicker, not motion.
     """
     q = np.asarray(q, dtype=float)
     n = len(q)
@@ -168,7 +169,7 @@ def rest_windows(q: np.ndarray, v: np.ndarray | None, labels: np.ndarray) -> np.
     out = np.zeros(n, dtype=int)
     start = 0
     for k in range(1, n):
-        new = labels[k] != labels[k - 1] or fast[k] or fast[k - 1]
+        new = labels[k] != labels[k - 1] or fast[k]
         if new or np.abs(q[k] - q[start]).max() > MOTION_THRESHOLD:
             start = k
             out[k] = out[k - 1] + 1
