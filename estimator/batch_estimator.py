@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from dynamics import ArmModel
@@ -18,10 +17,10 @@ from .payload_model import (
     hold_static_poses,
     identifiable_mask,
     marginal_covariance,
-    parameter_jacobian,
     point_mass_parameters,
     regression_data,
 )
+from .point_mass_solver import point_mass_solver, solve_point_mass
 from .recording import Recording
 from .segments import (
     friction_segments,
@@ -30,15 +29,6 @@ from .segments import (
     rest_windows,
     segment_means,
 )
-
-_IPOPT = {
-    "ipopt.print_level": 0,
-    "ipopt.sb": "yes",
-    "print_time": False,
-    "ipopt.tol": 1e-14,
-    "ipopt.acceptable_tol": 1e-10,
-    "ipopt.max_iter": 200,
-}
 
 
 class BatchEstimator:
@@ -122,25 +112,6 @@ class BatchEstimator:
         self.valid_mass_std = float(valid_mass_std)
         self._fixed = np.r_[False, bounds[:, 0] == bounds[:, 1]]
         self._solver = None
-
-    # --------------------------------------------------------------- solver
-    def _build_solver(self):
-        nq = self.arm.nq
-        n_cal = 2 * nq if self.fit_calibration else 0
-        x = ca.SX.sym("x", 4 + n_cal)
-        nz = 10 + n_cal
-        hess = ca.SX.sym("H", nz, nz)
-        grad = ca.SX.sym("g", nz)
-        reg = ca.SX.sym("reg", 4)
-        z = ca.vertcat(point_mass_parameters(x[:4], ca), x[4:])
-        objective = (
-            0.5 * ca.dot(z, hess @ z)
-            - ca.dot(grad, z)
-            + 0.5 * ca.dot(reg * x[:4], x[:4])
-        )
-        params = ca.vertcat(ca.vec(hess), grad, reg)
-        nlp = {"x": x, "f": objective, "p": params}
-        return ca.nlpsol("skyscale_batch_fit", "ipopt", nlp, _IPOPT)
 
     def _bounds(self):
         lo = [0.0, *self.com_bounds[:, 0]]
@@ -296,61 +267,14 @@ class BatchEstimator:
     def _solve(self, system, design, target, start):
         """One IPOPT solve from ``start``: (x, residual, cost, solver status)."""
         hess, grad = system
-        # a vanishing pull towards zero makes the directions the data cannot
-        # see well-defined without moving the ones it can
-        reg = np.full(4, 1e-12 * np.abs(np.diag(hess)).max())
         if self._solver is None:
-            self._solver = self._build_solver()
-        lo, hi = self._bounds()
-        sol = self._solver(
-            x0=np.clip(start, lo, hi),
-            lbx=lo,
-            ubx=hi,
-            p=np.concatenate([hess.reshape(-1, order="F"), grad, reg]),
-        )
-        x = np.asarray(sol["x"]).ravel()
-        status = self._solver.stats()["return_status"]
-        x = self._polish(x, hess, grad, lo, hi)
+            self._solver = point_mass_solver(
+                2 * self.arm.nq if self.fit_calibration else 0
+            )
+        x, status = solve_point_mass(self._solver, hess, grad, start, *self._bounds())
         z = np.concatenate([point_mass_parameters(x[:4]), x[4:]])
         residual = target - design @ z
         return x, residual, float(0.5 * z @ hess @ z - grad @ z), status
-
-    def _polish(self, x, hess, grad, lo, hi, steps: int = 3):
-        """Gauss–Newton steps on the variables off their bounds.
-
-        IPOPT stops at its tolerance; a few exact steps on the same quadratic
-        in z (``½ zᵀHz − gᵀz``) take the free variables to the optimum to
-        round-off. A step is kept only if it lowers the cost (halved until it
-        does): along a direction the data barely see, a full step could jump
-        anywhere.
-        """
-
-        def z_of(x):
-            return np.concatenate([point_mass_parameters(x[:4]), x[4:]])
-
-        def cost(x):
-            z = z_of(x)
-            return float(0.5 * z @ hess @ z - grad @ z)
-
-        for _ in range(steps):
-            free = (x > lo + 1e-9) & (x < hi - 1e-9)
-            if not free.any():
-                break
-            jac = np.zeros((len(z_of(x)), len(x)))
-            jac[:10, :4] = parameter_jacobian(x[:4])
-            jac[10:, 4:] = np.eye(len(x) - 4)
-            jac = jac[:, free]
-            gradient = jac.T @ (hess @ z_of(x) - grad)
-            step = -np.linalg.lstsq(jac.T @ hess @ jac, gradient, rcond=1e-12)[0]
-            before = cost(x)
-            for _ in range(20):
-                trial = x.copy()
-                trial[free] = np.clip(x[free] + step, lo[free], hi[free])
-                if cost(trial) <= before:
-                    x = trial
-                    break
-                step = step / 2
-        return x
 
     def _estimate(
         self, x, status, data, residual, noise, usable, rows
