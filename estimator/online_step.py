@@ -110,11 +110,11 @@ from .online_layout import (
     EVENT_RELEASE,
     EVENT_SATURATED,
     EVENT_TIME,
-    OUTPUT,
     input_layout,
     param_layout,
     state_layout,
 )
+from .online_output import output_vector
 
 STEP_NAME = "skyscale_online_step"
 
@@ -320,7 +320,7 @@ def build_step_function(arm) -> ca.Function:
     )
     nan = ca.DM.nan(1)
     per_sample = [ca.if_else(flagged, nan, e) for e in (test_ratio, nis, z)]
-    output = _output(state_next, par, lay_p, st, per_sample, events)
+    output = output_vector(state_next, par, lay_p, st, per_sample, events)
     return ca.Function(
         STEP_NAME,
         [state, inp, par],
@@ -328,48 +328,3 @@ def build_step_function(arm) -> ca.Function:
         ["state", "input", "params"],
         ["state_next", "output"],
     )
-
-
-def _output(state, par, lay_p, st, per_sample, events) -> ca.SX:
-    """The output vector from ``state_next``, in ``OUTPUT_BLOCKS`` order."""
-    pi, cov = state[st.pi], ca.reshape(state[st.covariance], 4, 4).T
-    known = ca.diag(cov) < par[lay_p.identifiable_ratio] * par[lay_p.prior_std] ** 2
-    m = pi[0]
-    std_m = ca.sqrt(cov[0, 0])
-    # c = m·c / m only where m is known and clearly above zero: below
-    # com_min_mass or 3σ_m the quotient is noise divided by noise.
-    divide = known[0] * (m > ca.fmax(par[lay_p.com_min_mass], 3.0 * std_m))
-    m_safe = ca.if_else(divide, m, 1.0)
-    theta = ca.vertcat(m, pi[1:] / m_safe)
-    jac = ca.SX.zeros(4, 4)  # ∂θ/∂π4, first-order propagation
-    jac[0, 0] = 1.0
-    for i in range(1, 4):
-        jac[i, 0], jac[i, i] = -theta[i] / m_safe, 1.0 / m_safe
-    cov_theta = jac @ cov @ jac.T
-    mask = ca.vertcat(known[0], known[1:] * divide)
-    nan = ca.DM.nan(1)
-    theta = ca.if_else(mask, theta, ca.DM.nan(4))
-    both = mask @ mask.T
-    cov_theta = ca.if_else(both, cov_theta, ca.DM.nan(4, 4))
-    std = ca.if_else(mask, ca.sqrt(ca.fabs(ca.diag(cov_theta))), ca.DM.nan(4))
-    test_ratio, nis, z = per_sample
-    flat = dict(
-        theta=theta,
-        std=std,
-        valid=state[st.valid],
-        settled=state[st.settled],
-        test_ratio=test_ratio,
-        events=events,
-        n_accepted=state[st.n_accepted],
-        n_rejected=state[st.n_rejected],
-        n_flagged=state[st.n_flagged],
-        n_changes=state[st.n_changes],
-        identifiable=mask,
-        nis=nis,
-        t=ca.if_else(state[st.started], state[st.t_last], nan),
-        t_change=state[st.t_change],
-        residual_rms=state[st.residual_rms],
-        z=z,
-        covariance=ca.reshape(cov_theta.T, 16, 1),
-    )
-    return ca.vertcat(*(flat[name] for name, _, _ in OUTPUT.blocks))
