@@ -934,6 +934,9 @@ def test_motion_threshold(paper_arm):
         np.testing.assert_array_equal(q_last, moved)
     with pytest.raises(InvalidInput):  # (d)
         OnlineEstimator(paper_arm, motion_threshold=0.0)
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(InvalidInput, match="rest_speed"):
+            OnlineEstimator(paper_arm, rest_speed=bad)
 
 
 def test_layouts_grow_with_the_joints():
