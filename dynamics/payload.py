@@ -105,23 +105,6 @@ class RigidInertia:
             ]
         )
 
-    @classmethod
-    def from_dynamic_parameters(cls, params: object) -> RigidInertia:
-        """Inverse of :meth:`dynamic_parameters` (mass must be > 0 unless all zero)."""
-        pi = as_vector("dynamic_parameters", params, 10)
-        m = float(pi[0])
-        if m <= 0.0:
-            if np.any(pi != 0.0):
-                raise InvalidInput(
-                    "dynamic_parameters", params, "mass ≤ 0 with non-zero moments"
-                )
-            return cls(0.0)
-        c = pi[1:4] / m
-        origin = np.array(
-            [[pi[4], pi[5], pi[7]], [pi[5], pi[6], pi[8]], [pi[7], pi[8], pi[9]]]
-        )
-        return cls(m, c, origin + m * _skew(c) @ _skew(c))
-
     def transformed(
         self, rotation: np.ndarray, translation: np.ndarray
     ) -> RigidInertia:

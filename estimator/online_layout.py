@@ -51,10 +51,6 @@ EVENT_NAMES = {
     EVENT_GRASP: "grasp",
     EVENT_RELEASE: "release",
 }
-#: The bits that flag a sample as bad input.
-EVENTS_FLAGGED = (
-    EVENT_NONFINITE | EVENT_TIME | EVENT_SATURATED | EVENT_QUATERNION | EVENT_MALFORMED
-)
 
 
 def event_names(bits: int) -> tuple[str, ...]:

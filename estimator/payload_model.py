@@ -102,10 +102,6 @@ class RegressionData:
             ]
         )
 
-    def payload_torque(self, calibrations: list[ServoCalibration]) -> np.ndarray:
-        """y_k = calibrated torque − arm torque (N, nq) [N·m]."""
-        return self.calibrated(calibrations) - self.arm_torque
-
     def sensitivity(self, theta) -> np.ndarray:
         """∂(Y_k π(θ))/∂θ stacked: (N, nq, 4)."""
         return self.regressor @ parameter_jacobian(theta)
