@@ -13,19 +13,22 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .exceptions import ScenarioError
+from .scenario_fields import number, numbers
 
 #: Named directions of a base oscillation, in the world frame.
 DIRECTIONS = {"horizontal": (1.0, 0.0, 0.0), "vertical": (0.0, 0.0, 1.0)}
 
 
-def _positive(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(name, value, "must be a number") from exc
-    if not np.isfinite(value) or value <= 0:
+def _positive(name: str, value: object) -> float:
+    value = number(value, name)
+    if value <= 0:
         raise ScenarioError(name, value, "must be > 0")
     return value
+
+
+def _angles(value: object, name: str, length: int | None = None) -> tuple:
+    # one joint's pose may be given as a bare number
+    return numbers((value,) if np.ndim(value) == 0 else value, name, length)
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,8 @@ class BaseOscillation:
         object.__setattr__(
             self, "frequency", _positive("base.frequency", self.frequency)
         )
+        object.__setattr__(self, "roll", number(self.roll, "base.roll"))
+        object.__setattr__(self, "pitch", number(self.pitch, "base.pitch"))
 
 
 @dataclass(frozen=True)
@@ -76,6 +81,10 @@ class BaseTilt:
 
     roll: float = 0.0
     pitch: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "roll", number(self.roll, "base.roll"))
+        object.__setattr__(self, "pitch", number(self.pitch, "base.pitch"))
 
 
 @dataclass(frozen=True)
@@ -100,19 +109,12 @@ class Stage:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "duration", _positive("duration", self.duration))
-        pose = tuple(float(x) for x in np.atleast_1d(self.pose_deg))
-        if not all(np.isfinite(pose)):
-            raise ScenarioError("pose_deg", self.pose_deg, "must be finite")
-        object.__setattr__(self, "pose_deg", pose)
-        mass = float(self.payload_mass)
-        if not np.isfinite(mass) or mass < 0:
+        object.__setattr__(self, "pose_deg", _angles(self.pose_deg, "pose_deg"))
+        mass = number(self.payload_mass, "payload_mass")
+        if mass < 0:
             raise ScenarioError("payload_mass", self.payload_mass, "must be ≥ 0")
         object.__setattr__(self, "payload_mass", mass)
-        com = tuple(float(x) for x in self.payload_com)
-        if len(com) != 3 or not all(np.isfinite(com)):
-            raise ScenarioError(
-                "payload_com", self.payload_com, "must be 3 finite numbers"
-            )
+        com = numbers(self.payload_com, "payload_com", 3)
         object.__setattr__(self, "payload_com", com)
 
 
@@ -142,23 +144,19 @@ class Scenario:
         stages = tuple(self.stages)
         if not stages:
             raise ScenarioError("stages", self.stages, "needs at least one stage")
-        nq = {len(s.pose_deg) for s in stages}
-        if len(nq) != 1:
-            raise ScenarioError(
-                "pose_deg", [s.pose_deg for s in stages], "lengths differ"
-            )
+        nq = len(stages[0].pose_deg)
+        for i, stage in enumerate(stages):
+            if len(stage.pose_deg) != nq:
+                reason = "not as many angles as stages[0].pose_deg"
+                raise ScenarioError(f"stages[{i}].pose_deg", stage.pose_deg, reason)
         object.__setattr__(self, "stages", stages)
         object.__setattr__(self, "rate", _positive("rate", self.rate))
-        settle = float(self.settle)
-        if not np.isfinite(settle) or settle < 0:
+        settle = number(self.settle, "settle")
+        if settle < 0:
             raise ScenarioError("settle", self.settle, "must be ≥ 0")
         object.__setattr__(self, "settle", settle)
         if self.start_pose_deg is not None:
-            start = tuple(float(x) for x in self.start_pose_deg)
-            if len(start) != nq.pop() or not all(np.isfinite(start)):
-                raise ScenarioError(
-                    "start_pose_deg", self.start_pose_deg, "one finite angle per joint"
-                )
+            start = _angles(self.start_pose_deg, "start_pose_deg", nq)
             object.__setattr__(self, "start_pose_deg", start)
 
     @property
@@ -181,6 +179,11 @@ class Scenario:
 
     def check_limits(self, lower, upper) -> None:
         """Raise :class:`ScenarioError` if a pose leaves the joint limits [rad]."""
+        if len(self.stages[0].pose_deg) != len(lower):
+            stage = self.stages[0]
+            raise ScenarioError(
+                f"{stage.name}.pose_deg", stage.pose_deg, f"needs {len(lower)} angles"
+            )
         start = self.start_pose()
         if ((start < lower) | (start > upper)).any():
             raise ScenarioError(
@@ -188,12 +191,6 @@ class Scenario:
             )
         for stage in self.stages:
             q = np.radians(stage.pose_deg)
-            if q.shape != np.shape(lower):
-                raise ScenarioError(
-                    f"{stage.name}.pose_deg",
-                    stage.pose_deg,
-                    f"needs {len(lower)} angles",
-                )
             bad = (q < lower) | (q > upper)
             if bad.any():
                 j = int(np.flatnonzero(bad)[0])

@@ -48,7 +48,7 @@ import yaml
 
 from .exceptions import ScenarioError
 from .scenario import DIRECTIONS, BaseOscillation, BaseTilt, Scenario, Stage
-from .scenario_fields import number, numbers, renamed
+from .scenario_fields import numbers, renamed
 from .scenario_fields import text as as_text
 
 
@@ -91,7 +91,9 @@ def _base(data: object, path: str) -> BaseOscillation | BaseTilt | None:
     ((kind, spec),) = data.items()
     path = f"{path}.{kind}"
     if kind == "tilt":
-        return BaseTilt(**_fields(spec, path, _TILT))
+        kw = _fields(spec, path, _TILT)
+        with renamed(f"{path}.", {f"base.{k}": k for k in _TILT}):
+            return BaseTilt(**kw)
     kw = _fields(spec, path, _OSCILLATION)
     if not isinstance(kw["direction"], str):
         kw["direction"] = numbers(kw["direction"], f"{path}.direction", 3)
@@ -107,13 +109,9 @@ def _stage(data: object, path: str) -> Stage:
         return Stage(**kw)
 
 
-_CONVERT = {
-    **dict.fromkeys(["name", "notes"], as_text),
-    **dict.fromkeys("rate settle duration payload_mass".split(), number),
-    **dict.fromkeys("amplitude frequency roll pitch".split(), number),
-    "pose_deg": numbers,
-    "payload_com": lambda value, path: numbers(value, path, 3),
-}
+# the numbers are checked by the dataclasses themselves (their field names,
+# prefixed with the path); only the texts here
+_CONVERT = dict.fromkeys(["name", "notes"], as_text)
 
 
 def scenario_from_dict(data: object) -> Scenario:
@@ -127,10 +125,6 @@ def scenario_from_dict(data: object) -> Scenario:
     if not isinstance(raw, list) or not raw:
         raise ScenarioError("stages", raw, "must be a non-empty list of stages")
     stages = tuple(_stage(s, f"stages[{i}]") for i, s in enumerate(raw))
-    for i, stage in enumerate(stages):
-        if len(stage.pose_deg) != len(stages[0].pose_deg):
-            reason = "not as many angles as stages[0].pose_deg"
-            raise ScenarioError(f"stages[{i}].pose_deg", stage.pose_deg, reason)
     return Scenario(stages=stages, **kw)
 
 

@@ -107,8 +107,11 @@ class ServoModel:
             value = getattr(self, attr)
             if not np.isfinite(value) or value <= 0:
                 raise ScenarioError(f"servo.{attr}", value, "must be > 0")
+        if not np.isfinite(self.load_offset):
+            raise ScenarioError("servo.load_offset", self.load_offset, "must be finite")
         for attr in (
             "coulomb",
+            "stiction",
             "viscous",
             "rotor_inertia",
             "load_noise",

@@ -167,6 +167,22 @@ def test_series_errors_name_the_field(call, field, value):
         (lambda: BaseOscillation("vertical", 0.05, -2.0), "base.frequency", -2.0),
         (lambda: Scenario("s", (Stage("s", 1.0, (0, 0)),), rate=0.0), "rate", 0.0),
         (lambda: Scenario("s", (Stage("s", 1.0, (0, 0)),), rate=-5), "rate", -5),
+        # a string, a bool or a NaN is no number, wherever it stands
+        (lambda: Stage("s", 1.0, (0, 0), payload_mass="heavy"), "payload_mass", ANY),
+        (lambda: Stage("s", 1.0, (0, 0), payload_mass=True), "payload_mass", True),
+        (lambda: Stage("s", 1.0, (0, True)), "pose_deg[1]", True),
+        (lambda: BaseTilt(pitch=float("nan")), "base.pitch", ANY),
+        (lambda: BaseOscillation("vertical", 0.05, 2.0, roll="x"), "base.roll", "x"),
+        (
+            lambda: Scenario("s", (Stage("s", 1.0, (0, 0)),), start_pose_deg=(0, "x")),
+            "start_pose_deg[1]",
+            "x",
+        ),
+        (
+            lambda: Scenario("s", (Stage("a", 1.0, (0, 0)), Stage("b", 1.0, (0,)))),
+            "stages[1].pose_deg",
+            (0.0,),
+        ),
     ],
 )
 def test_dataclass_errors_name_the_field(call, field, value):

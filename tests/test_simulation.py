@@ -157,12 +157,23 @@ def test_bad_servo_value_is_refused_naming_the_field():
     with pytest.raises(ScenarioError) as err:
         mx28(coulomb=-0.01)
     assert err.value.field == "servo.coulomb"
+    for field in ("stiction", "load_offset"):
+        with pytest.raises(ScenarioError) as err:
+            mx28(**{field: float("nan")})
+        assert err.value.field == f"servo.{field}"
 
 
 def test_pose_outside_the_limits_is_refused_before_simulating(paper_arm):
     scenario = Scenario("x", (Stage("up", 1.0, (120, 0)),))
     with pytest.raises(ScenarioError, match=r"up\.pose_deg\[0\]"):
         simulate(scenario, paper_arm)
+
+
+def test_pose_with_the_wrong_angle_count_is_refused_naming_it(paper_arm):
+    scenario = Scenario("x", (Stage("three", 1.0, (0, 0, 0)),))
+    with pytest.raises(ScenarioError, match=r"needs 2 angles") as err:
+        simulate(scenario, paper_arm)
+    assert err.value.field == "three.pose_deg"
 
 
 def test_servo_count_must_match_the_arm(paper_arm):
