@@ -2,7 +2,8 @@
 
     python benchmarks/bench_dynamics.py
 
-Times ``ArmModel.joint_torques`` and ``payload_regressor`` (Pinocchio, from
+Times ``ArmModel.joint_torques``, ``payload_regressor`` and the two in one
+pass, ``torques_and_regressor``, as a fit calls them (Pinocchio, from
 Python, argument checks included), the CasADi twin called from Python, and the
 twin's generated C called from C (gcc -O2). Each figure is the median over
 batches of the mean time per call in a batch; the machine is shared, so
@@ -55,6 +56,9 @@ def run(batches: int = 21, calls: int = 2000) -> dict[str, float | None]:
         ),
         "payload_regressor (moving base)": median_us(
             lambda: arm.payload_regressor(q, v, a, base), batches, calls
+        ),
+        "torques_and_regressor (moving base)": median_us(
+            lambda: arm.torques_and_regressor(q, v, a, base), batches, calls
         ),
         "CasADi twin torques, from Python": median_us(
             lambda: twin.torques(q, v, a, base_vec, pi), batches, calls

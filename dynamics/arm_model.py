@@ -232,6 +232,18 @@ class ArmModel:
         pin.rnea(self.model, self.data, self._q, self._v, self._a)
         return self._full_regressor()[6:]
 
+    def torques_and_regressor(
+        self, q, v=None, a=None, base=None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`joint_torques` without payload and :meth:`payload_regressor`.
+
+        One RNEA pass for both, as a fit needs them at every sample: (nq,)
+        [N·m] and (nq, 10). Arguments as :meth:`joint_torques`.
+        """
+        self._load_state(q, v, a, base)
+        tau = pin.rnea(self.model, self.data, self._q, self._v, self._a)[6:].copy()
+        return tau, self._full_regressor()[6:]
+
     def mount_wrench(self, q, v=None, a=None, base=None, payload=None) -> np.ndarray:
         """Wrench that arm and payload exert on the UAV, at the mount.
 

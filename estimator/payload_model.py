@@ -121,8 +121,7 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
             recording.acceleration(k),
             recording.base_motion(k),
         )
-        regressor[k] = arm.payload_regressor(*args)
-        arm_torque[k] = arm.joint_torques(*args)
+        arm_torque[k], regressor[k] = arm.torques_and_regressor(*args)
     return RegressionData(
         regressor,
         arm_torque,

@@ -36,6 +36,17 @@ def test_payload_torque_is_regressor_times_parameters(case):
         )
 
 
+def test_torques_and_regressor_in_one_pass_are_the_two_calls(case):
+    # the same RNEA pass: equal to the last bit
+    rng = np.random.default_rng(12)
+    arm = case.arm()
+    for _ in range(10):
+        q, v, a, base = random_state(rng, arm)
+        tau, regressor = arm.torques_and_regressor(q, v, a, base)
+        np.testing.assert_array_equal(tau, arm.joint_torques(q, v, a, base))
+        np.testing.assert_array_equal(regressor, arm.payload_regressor(q, v, a, base))
+
+
 def test_regressor_shape_and_static_mass_column(case):
     arm = case.arm()
     q = np.full(arm.nq, 0.3)
