@@ -9,13 +9,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from dynamics import ArmModel
+from dynamics.servo import LOAD_LIMIT
 from estimator import Recording
 
 from .exceptions import ScenarioError
 from .friction import friction_step
 from .plant import ArmPlant, BaseState, base_state, stage_attitude
 from .scenario import Scenario
-from .servo_model import DUTY_MAX, ServoController, ServoModel, paper_servos
+from .servo_model import ServoController, ServoModel, paper_servos
 
 #: Simulation step [s]: the servos' control loop and the integrator.
 STEP = 0.002
@@ -160,7 +161,7 @@ def simulate(
     offset = np.array([s.load_offset for s in servos])
     duties = np.reshape(rows["duty"], (n_reads, arm.nq))
     reported = -(duties + offset + load_noise) / 1024
-    reported = np.clip(reported, -DUTY_MAX / 1024, DUTY_MAX / 1024)
+    reported = np.clip(reported, -LOAD_LIMIT, LOAD_LIMIT)
     speeds = np.reshape(rows["speed"], (n_reads, arm.nq))
     load_register = np.column_stack(
         [sp.fraction_to_load_register(reported[:, j]) for j, sp in enumerate(specs)]

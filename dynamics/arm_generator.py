@@ -22,6 +22,7 @@ import numpy as np
 import yourdfpy
 from lxml import etree
 
+from .exceptions import InvalidInput
 from .resources import PAPER_ARM, PAPER_ARM_ON_QUADROTOR, example_robot_data_urdf
 from .servo import SERVOS
 
@@ -111,10 +112,10 @@ class ArmSpec:
     def __post_init__(self) -> None:
         for servo in (self.joint1_servo, self.joint2_servo, self.gripper_servo):
             if servo not in SERVOS:
-                raise ValueError(f"unknown servo {servo!r}; known: {sorted(SERVOS)}")
+                raise InvalidInput("servo", servo, f"unknown; known: {sorted(SERVOS)}")
         for name in ("l1", "l2"):
             if not getattr(self, name) > 0.0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+                raise InvalidInput(name, getattr(self, name), "must be > 0 [m]")
         off = self.servo_case_offset
         fingers = Part(
             "fingers and horn",

@@ -71,7 +71,8 @@ class ArmModel:
         model.gravity = pin.Motion(np.array([0.0, 0.0, -GRAVITY, 0.0, 0.0, 0.0]))
         self.model = model
         self.data = model.createData()
-        self.tool_frame_id = model.getFrameId(chain.tool_frame)
+        # a link's frame: a joint of the same name has a frame too
+        self.tool_frame_id = model.getFrameId(chain.tool_frame, pin.FrameType.BODY)
         tool = model.frames[self.tool_frame_id]
         self._tool_joint = tool.parentJoint
         self._tool_placement = tool.placement

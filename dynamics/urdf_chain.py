@@ -183,7 +183,10 @@ def load_chain(
         )
     lower, upper = [], []
     for joint in movable:
-        if joint.type == "continuous":
+        limit = None if joint.type == "continuous" else joint.limit
+        lower.append(-np.inf if limit is None or limit.lower is None else limit.lower)
+        upper.append(np.inf if limit is None or limit.upper is None else limit.upper)
+        if joint.type == "continuous":  # limits recorded above: ±inf
             joint.type = "revolute"
             joint.limit = yourdfpy.Limit(
                 effort=getattr(joint.limit, "effort", None) or 0.0,
@@ -191,9 +194,6 @@ def load_chain(
                 lower=-_CONTINUOUS_LIMIT,
                 upper=_CONTINUOUS_LIMIT,
             )
-        limit = joint.limit
-        lower.append(-np.inf if limit is None or limit.lower is None else limit.lower)
-        upper.append(np.inf if limit is None or limit.upper is None else limit.upper)
     for link in robot.links:
         # Geometry is not needed for dynamics and may point at meshes that
         # are not installed; dropping it keeps every consumer file-free.

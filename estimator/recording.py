@@ -10,7 +10,7 @@ import numpy as np
 
 from dynamics import BaseMotion
 from dynamics.base_motion import QUATERNION_NORM_TOLERANCE
-from dynamics.servo import ServoSpec
+from dynamics.servo import LOAD_LIMIT, ServoSpec
 
 from .exceptions import BadSample, BadShape
 from .servo_readings import decode_readings
@@ -284,7 +284,7 @@ class Recording:
         )
         keep, fraction, dropped = decoded.keep, decoded.fraction, decoded.dropped
         q, tau, speed = decoded.q, decoded.tau, decoded.speed
-        limit = 1023 / 1024
+        limit = LOAD_LIMIT
         raw = {
             "position_ticks": ticks[keep],
             field_name: loads[keep],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -13,7 +14,7 @@ from paper_closed_form import PlanarArm
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from dynamics import ArmModel, ArmSpec, Payload, arm_urdf
+from dynamics import ArmModel, ArmSpec, InvalidInput, Payload, arm_urdf
 from dynamics.arm_generator import shipped_files
 from dynamics.resources import urdf_dir
 
@@ -98,5 +99,30 @@ def test_generator_variant_matches_closed_form(tmp_path):
 
 
 def test_generator_rejects_unknown_servo():
-    with pytest.raises(ValueError, match="XL-320"):
+    with pytest.raises(InvalidInput, match="XL-320"):
         ArmSpec(joint1_servo="XL-320")
+    with pytest.raises(InvalidInput, match="l2"):
+        ArmSpec(l2=0.0)
+
+
+def test_joint_limits_as_the_urdf_gives_them():
+    # a continuous joint has none (±inf), though Pinocchio models it with ±1e6
+    arm = ArmModel.from_urdf(
+        Path(__file__).parent / "data" / "mixed_joints.urdf",
+        mount_frame="mount",
+        tool_frame="hand",
+    )
+    np.testing.assert_array_equal(arm.lower_limits, [-np.inf, -0.05, -2.0])
+    np.testing.assert_array_equal(arm.upper_limits, [np.inf, 0.1, 2.0])
+
+
+def test_a_joint_named_as_the_tool_link_is_no_ambiguity():
+    # so100's gripper is both a joint and a link: the tool is the link
+    path = Path(__file__).parent / "data" / "mixed_joints.urdf"
+    text = path.read_text().replace('name="hand_joint"', 'name="hand"')
+    arm = ArmModel.from_urdf_string(text, mount_frame="mount", tool_frame="hand")
+    reference = ArmModel.from_urdf(path, mount_frame="mount", tool_frame="hand")
+    q = np.array([0.3, 0.02, -0.5])
+    np.testing.assert_array_equal(
+        arm.payload_regressor(q), reference.payload_regressor(q)
+    )

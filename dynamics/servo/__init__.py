@@ -6,10 +6,11 @@ returns; :attr:`ServoCalibration.direction` maps it onto the URDF joint axis.
 """
 
 from .calibration import ServoCalibration, load_calibration, save_calibration
-from .spec import AX18A, MX28, SERVOS, ServoSpec
+from .spec import AX18A, LOAD_LIMIT, MX28, SERVOS, ServoSpec
 
 __all__ = [
     "AX18A",
+    "LOAD_LIMIT",
     "MX28",
     "SERVOS",
     "ServoCalibration",

@@ -103,8 +103,8 @@ class ServoCalibration:
         arr, scalar = _finite(torque_reading, "torque_reading")
         motion, _ = _finite(last_motion, "last_motion")
         speed, _ = _finite(velocity, "velocity")
-        torque = self.direction * self.gain * arr + self.offset
-        return _out(torque - motion * self.coulomb - self.damping * speed, scalar)
+        torque = self.apply(arr) - motion * self.coulomb - self.damping * speed
+        return _out(torque, scalar)
 
     def invert(self, joint_torque):
         """Servo torque reading in [N·m] that :meth:`apply` maps to the input.

@@ -29,8 +29,9 @@ import numpy as np
 
 from dynamics.exceptions import InvalidInput, ServoRangeError
 
-# The Present Load register can only show 1023 of 1024 steps in each direction.
-_LOAD_LIMIT = 1023 / 1024
+#: Largest |Present Load| as a fraction of stall torque [-]: the register
+#: shows 1023 of 1024 steps in each direction.
+LOAD_LIMIT = 1023 / 1024
 _LOAD_SIGN_BIT = 0x400
 _LOAD_MAGNITUDE_MASK = 0x3FF
 
@@ -116,10 +117,10 @@ class ServoSpec:
 
     def _check_fraction(self, arr: np.ndarray, quantity: str) -> None:
         """Reject fractions the Present Load register cannot represent."""
-        bad = np.abs(arr) > _LOAD_LIMIT
+        bad = np.abs(arr) > LOAD_LIMIT
         if bad.any():
             raise ServoRangeError(
-                self.name, quantity, _first(arr, bad), -_LOAD_LIMIT, _LOAD_LIMIT
+                self.name, quantity, _first(arr, bad), -LOAD_LIMIT, LOAD_LIMIT
             )
 
     def ticks_to_rad(self, ticks):
