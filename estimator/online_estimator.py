@@ -3,9 +3,9 @@
 A thin Python wrapper around ``skyscale_online_step``
 (:mod:`estimator.online_step`): it packs the parameters once, keeps the state
 in a numpy buffer bound to a CasADi ``FunctionBuffer`` (argument conversion to
-``DM`` costs about 25 µs a call, the whole step about 9 µs), and turns each
-output vector into a :class:`PayloadEstimate`. All arithmetic is the
-function's.
+``DM`` costs more than the whole step: ``benchmarks/bench_online.py``), and
+turns each output vector into a :class:`PayloadEstimate`. All arithmetic is
+the function's.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from .online_layout import (
 from .online_step import build_step_function
 from .online_tuning import OnlineTuning, step_parameters
 from .payload_estimate import PayloadEstimate
+from .recording import HOVER_VECTOR
 
-_HOVER = BaseMotion.hover().as_vector()
 _FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -39,8 +39,9 @@ def _evaluator(function, args, results, use_buffer: bool = True):
 
     A ``FunctionBuffer`` binds the numpy arrays once and evaluates on their
     memory (no conversion at all); CasADi builds without it fall back to a
-    DM call and copy, about 15 µs slower. Returns (buffer or None, callable);
-    keep the buffer alive as long as the callable.
+    DM call and copy, slower (``benchmarks/bench_online.py`` times both).
+    Returns (buffer or None, callable); keep the buffer alive as long as the
+    callable.
     """
     if use_buffer and hasattr(function, "buffer"):
         buffer, evaluate = function.buffer()
@@ -179,7 +180,7 @@ class OnlineEstimator:
             base: The UAV's motion (:class:`BaseMotion`); None for hover.
         """
         if base is None:
-            vec = _HOVER
+            vec = HOVER_VECTOR
         elif isinstance(base, BaseMotion):
             vec = base.as_vector()
         else:

@@ -85,15 +85,6 @@ class Layout:
     def __repr__(self) -> str:
         return f"Layout({self.name!r}, size={self.size})"
 
-    def describe(self) -> str:
-        """The layout as a text table: index range, name, meaning."""
-        lines, at = [], 0
-        for block, size, doc in self.blocks:
-            where = f"{at}" if size == 1 else f"{at}:{at + size}"
-            lines.append(f"{where:>7}  {block:<22} {doc}")
-            at += size
-        return "\n".join(lines)
-
 
 #: ``state``: everything the filter carries from one sample to the next.
 STATE_BLOCKS = (
@@ -192,8 +183,8 @@ PARAM_BLOCKS = (
     ("com_min_mass", 1, "mass below which c is NaN [kg]"),
     ("friction_decorrelation", 1, "joint motion re-drawing the friction bias [rad]"),
     ("motion_threshold", 1, "travel |q − q_last| that counts as a motion [rad]"),
-    ("prior", 4, "π4 before any sample"),
-    ("prior_std", 4, "std of the prior, also the reset covariance's"),
+    ("prior", 4, "π4 before any sample [kg, kg·m ×3]"),
+    ("prior_std", 4, "std of the prior, also the reset covariance's [kg, kg·m ×3]"),
     # appended after the first landed layout (issue 3): its indices stand
     ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
     ("rest_speed", 1, "joint speed above which its kinematics are not held [rad/s]"),

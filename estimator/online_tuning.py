@@ -65,7 +65,7 @@ class OnlineTuning:
             last motion direction was set to count as a new motion, setting
             d = sign(q − q_last) (the direction term d·coulomb, see
             :mod:`estimator.online_step`). 0.006 rad: more than one AX-18A
-            tick (5.1 mrad) and four MX-28 ticks (1.5 mrad), so an encoder
+            tick (5.1 mrad) and 3.9 MX-28 ticks (1.5 mrad), so an encoder
             flickering by a tick at rest is no motion, while any real move
             into a pose is. Motion accumulates (a Schmitt trigger), so a slow
             creep is seen once it has gone that far.

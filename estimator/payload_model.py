@@ -23,7 +23,7 @@ from dynamics.servo import ServoCalibration
 
 from .exceptions import BadShape
 from .recording import Recording
-from .segments import hold
+from .segments import segment_means
 
 #: Pinocchio's order of the inertia entries in π, as (row, column).
 _INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
@@ -148,8 +148,8 @@ def hold_static_poses(data: RegressionData, windows: np.ndarray) -> RegressionDa
     """
     return replace(
         data,
-        regressor=hold(data.regressor, windows),
-        arm_torque=hold(data.arm_torque, windows),
+        regressor=segment_means(data.regressor, windows),
+        arm_torque=segment_means(data.arm_torque, windows),
     )
 
 

@@ -16,9 +16,9 @@ from .exceptions import BadSample, BadShape
 from .servo_readings import decode_readings
 
 #: How far a joint must move from where its last motion was seen to count as
-#: a new motion [rad]: more than one AX-18A tick (0.005 rad) and four MX-28
-#: ticks, so an encoder flickering by a tick at rest is no motion (as in the
-#: online estimator's ``motion_threshold``).
+#: a new motion [rad]: more than one AX-18A tick (0.005 rad) and about four
+#: MX-28 ticks (3.9 of 1.5 mrad), so an encoder flickering by a tick at rest
+#: is no motion (as in the online estimator's ``motion_threshold``).
 MOTION_THRESHOLD = 0.006
 
 
@@ -45,7 +45,8 @@ def _motion_direction(q: np.ndarray) -> np.ndarray:
 
 #: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.
 BASE_COLUMNS = 13
-_HOVER = BaseMotion.hover().as_vector()
+#: BaseMotion.as_vector() of a hovering UAV.
+HOVER_VECTOR = BaseMotion.hover().as_vector()
 
 
 def _first_bad(mask: np.ndarray) -> int:
@@ -177,11 +178,6 @@ class Recording:
         """Number of joints."""
         return self.q.shape[1]
 
-    @property
-    def duration(self) -> float:
-        """Time from first to last sample [s]."""
-        return float(self.t[-1] - self.t[0]) if len(self) else 0.0
-
     def velocity(self, k: int) -> np.ndarray | None:
         """Joint velocities of sample k [rad/s], or None (zero)."""
         return None if self.v is None else self.v[k]
@@ -199,7 +195,7 @@ class Recording:
     def base_vectors(self) -> np.ndarray:
         """(N, 13) base motion rows, hover filled in when there is none."""
         if self.base is None:
-            return np.tile(_HOVER, (len(self), 1))
+            return np.tile(HOVER_VECTOR, (len(self), 1))
         return np.asarray(self.base)
 
     def select(self, index) -> Recording:
@@ -215,10 +211,18 @@ class Recording:
             truth=None
             if self.truth is None
             else {k: v[pick] for k, v in self.truth.items()},
-            raw={k: v[pick] for k, v in self.raw.items() if len(v) == len(self)},
+            raw=self._raw_at(pick),
             saturated=self.saturated[pick],
             last_motion=self.last_motion[pick],
         )
+
+    def _raw_at(self, pick) -> dict:
+        # the decoder's report of dropped samples is no column: it stays whole
+        return {
+            k: v if k == "dropped" else v[pick]
+            for k, v in self.raw.items()
+            if k == "dropped" or len(v) == len(self)
+        }
 
     def between(self, start: float, stop: float) -> Recording:
         """Samples with ``start ≤ t < stop`` [s]."""

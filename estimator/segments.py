@@ -5,7 +5,7 @@ when it moves: samples are cut into segments over which it is constant
 (:func:`static_segments`, :func:`friction_segments`), and the fits treat it
 as a bias shared within a segment (:func:`gls_normal_equations`). Within a
 segment, rest windows (:func:`rest_windows`) are where the arm model can be
-held at its mean (:func:`hold`).
+held at its mean.
 """
 
 from __future__ import annotations
@@ -26,17 +26,19 @@ REST_SPEED = 0.1
 POSE_RESOLUTION = 0.02
 
 
-def static_segments(q: np.ndarray, *keys: np.ndarray) -> np.ndarray:
+def static_segments(
+    q: np.ndarray, *keys: np.ndarray, resolution: float = POSE_RESOLUTION
+) -> np.ndarray:
     """A label per sample (N,): a new one whenever the arm leaves its pose.
 
     Samples are taken in order; a segment ends when any joint is more than
-    :data:`POSE_RESOLUTION` from where the segment began, or any of ``keys``
+    ``resolution`` [rad] from where the segment began, or any of ``keys``
     (e.g. the known load, the run) changes.
     """
     labels = np.zeros(len(q), dtype=int)
     start = 0
     for k in range(1, len(q)):
-        moved = np.abs(q[k] - q[start]).max() > POSE_RESOLUTION
+        moved = np.abs(q[k] - q[start]).max() > resolution
         if moved or any(key[k] != key[k - 1] for key in keys):
             start = k
             labels[k] = labels[k - 1] + 1
@@ -156,34 +158,13 @@ def rest_windows(q: np.ndarray, v: np.ndarray | None, labels: np.ndarray) -> np.
     than one tick's flicker) or where a joint turns faster than
     :data:`REST_SPEED` (a new window starts there, as the online filter's
     held mean restarts), and with every segment of ``labels``. Within a
-    window the arm's model can be held at its mean (:func:`hold`): what
-    varies there is encoder flicker, not motion.
+    window the arm's model can be held at its mean (:func:`segment_means`):
+    what varies there is encoder flicker, not motion.
     """
     q = np.asarray(q, dtype=float)
-    n = len(q)
-    fast = (
-        np.zeros(n, dtype=bool)
-        if v is None
-        else (np.abs(np.asarray(v, dtype=float)) > REST_SPEED).any(axis=1)
-    )
-    out = np.zeros(n, dtype=int)
-    start = 0
-    for k in range(1, n):
-        new = labels[k] != labels[k - 1] or fast[k]
-        if new or np.abs(q[k] - q[start]).max() > MOTION_THRESHOLD:
-            start = k
-            out[k] = out[k - 1] + 1
-        else:
-            out[k] = out[k - 1]
-    return out
-
-
-def hold(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """``values`` with the rows of each multi-sample segment set to their mean."""
-    counts = np.bincount(labels)
-    held = counts[labels] > 1
-    if not held.any():
-        return values
-    out = np.array(values, dtype=float, copy=True)
-    out[held] = segment_means(values, labels)[held]
-    return out
+    if v is None:
+        fast = np.zeros(len(q), dtype=bool)
+    else:
+        fast = (np.abs(np.asarray(v, dtype=float)) > REST_SPEED).any(axis=1)
+    # a fast sample changes the key: a new window starts there
+    return static_segments(q, labels, np.cumsum(fast), resolution=MOTION_THRESHOLD)

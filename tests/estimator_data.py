@@ -6,6 +6,7 @@ import numpy as np
 
 from dynamics import ArmModel, Payload
 from estimator import Recording
+from estimator.recording import MOTION_THRESHOLD
 
 
 def static_recording(
@@ -28,3 +29,19 @@ def static_recording(
     com = np.zeros(3) if payload is None else payload.com
     truth = {"mass": np.full(len(q), mass), "com": np.tile(com, (len(q), 1))}
     return Recording(np.arange(len(q)) / rate, q, tau, truth=truth)
+
+
+def motion_signs(q, threshold=MOTION_THRESHOLD):
+    """d and q_last per sample of a sequence of processed q (N, nq), as the
+    step keeps them (a Schmitt trigger): the first sample sets q_last; then
+    where |q − q_last| > threshold, d ← sign(q − q_last) and q_last ← q, and
+    elsewhere both are kept. So d is 0 until a joint has moved more than the
+    threshold in all, and a flicker smaller than it changes nothing."""
+    d, q_last, signs, lasts = np.zeros(q.shape[1]), q[0], [], []
+    for qk in q:
+        step = qk - q_last
+        moved = np.abs(step) > threshold
+        d, q_last = np.where(moved, np.sign(step), d), np.where(moved, qk, q_last)
+        signs.append(d)
+        lasts.append(q_last)
+    return np.array(signs), np.array(lasts)

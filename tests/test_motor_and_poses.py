@@ -54,8 +54,8 @@ def test_batch_takes_the_back_emf_out(paper_arm, calibrations):
     with_emf, without = calibrations
     rec = _lifting(paper_arm, DAMPING)
     fit = BatchEstimator(paper_arm, with_emf, com_bounds=CENTRED).fit(rec)
-    # noise-free, exact model: what is left is the solver's tolerance
-    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-6)
+    # noise-free, exact model: IPOPT's result is polished to round-off
+    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-9)
     biased = BatchEstimator(paper_arm, without, com_bounds=CENTRED).fit(rec)
     # up to 0.12 N·m (0.27 rad/s on joint 1) against ~1 N·m/kg: 51 g here
     assert abs(biased.mass - PAYLOAD.mass) > 0.01
@@ -111,12 +111,13 @@ def test_encoder_flicker_with_a_jumping_reading_is_no_load(paper_arm):
     # within-segment co-variation is left: regressed per sample it read 39 g
     # into the flicker; held over the rest window the mean of the two
     # flicker poses' torques differs from the mean pose's by the second-order
-    # term, ~τ''·δ²/8 ≈ 1e-6 N·m: micrograms
+    # term, ~τ''·δ²/8 ≈ 1e-6 N·m: about a milligram per joint; 10 mg bounds
+    # that with an order to spare
     band = {n: ServoCalibration(friction=0.03) for n in paper_arm.joint_names}
     fit = BatchEstimator(paper_arm, band, com_bounds=CENTRED).fit(
         _flickering(paper_arm)
     )
-    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-4)
+    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-5)
 
 
 def test_online_holds_the_pose_under_encoder_flicker(paper_arm):
@@ -225,9 +226,9 @@ def test_fitted_gain_carries_the_back_emf_with_it(paper_arm):
     fit = BatchEstimator(
         paper_arm, start, fit_calibration=True, com_bounds=CENTRED
     ).fit(rec)
-    # noise-free and exact: the solver's tolerance
-    np.testing.assert_allclose(fit.extras["gain"], 2.0, atol=1e-5)
-    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-5)
+    # noise-free and exact: IPOPT's result is polished to round-off
+    np.testing.assert_allclose(fit.extras["gain"], 2.0, atol=1e-9)
+    assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-9)
 
 
 def test_online_rest_means_restart_as_documented(paper_arm):
@@ -273,3 +274,25 @@ def test_online_rest_means_restart_as_documented(paper_arm):
         count = count + 1
         np.testing.assert_allclose(est.state[st.rest_kinematics], mean, atol=1e-12)
         np.testing.assert_array_equal(est.state[st.rest_samples], count)
+
+
+def test_rest_windows_end_at_travel_and_at_a_fast_sample():
+    from estimator.segments import REST_SPEED, rest_windows
+
+    q = np.zeros((8, 2))
+    q[5:, 0] = 0.007  # a step past motion_threshold (6 mrad) at sample 5
+    v = np.zeros((8, 2))
+    v[2, 1] = 2 * REST_SPEED  # a fast sample at 2 starts a window
+    labels = np.array([0] * 7 + [1])  # a new friction segment at 7
+    np.testing.assert_array_equal(rest_windows(q, v, labels), [0, 0, 1, 1, 1, 2, 2, 3])
+    np.testing.assert_array_equal(rest_windows(q, None, labels), [0] * 5 + [1, 1, 2])
+
+
+def test_a_shaking_uav_re_seats_the_gears_at_every_sample(paper_arm):
+    from estimator.segments import SHAKING, friction_segments
+
+    rec = static_recording(paper_arm, [(45, 45)], PAYLOAD, samples_per_pose=6)
+    base = np.tile(rec.base_vectors()[0], (6, 1))
+    base[3:, 12] = 2 * SHAKING[0]  # vertical acceleration from sample 3 on
+    shaking = Recording(rec.t, rec.q, rec.tau, base=base)
+    np.testing.assert_array_equal(friction_segments(shaking), [0, 0, 0, 1, 2, 3])

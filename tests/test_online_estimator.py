@@ -15,9 +15,10 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from estimator_data import motion_signs
 
 from dynamics import BaseMotion, InvalidInput, Payload, ServoCalibration
-from estimator import OnlineEstimator, OnlineTuning, Recording
+from estimator import OnlineEstimator, Recording
 from estimator.online_estimator import _evaluator
 from estimator.online_layout import (
     EVENT_NONFINITE,
@@ -57,22 +58,6 @@ def with_coulomb(arm, coulomb=COULOMB, friction=0.0):
         name: ServoCalibration(coulomb=c, friction=friction)
         for name, c in zip(arm.joint_names, coulomb, strict=True)
     }
-
-
-def motion_signs(q, threshold=OnlineTuning.motion_threshold):
-    """d and q_last per sample of a sequence of processed q (N, nq), as the
-    step keeps them (a Schmitt trigger): the first sample sets q_last; then
-    where |q − q_last| > threshold, d ← sign(q − q_last) and q_last ← q, and
-    elsewhere both are kept. So d is 0 until a joint has moved more than the
-    threshold in all, and a flicker smaller than it changes nothing."""
-    d, q_last, signs, lasts = np.zeros(q.shape[1]), q[0], [], []
-    for qk in q:
-        step = qk - q_last
-        moved = np.abs(step) > threshold
-        d, q_last = np.where(moved, np.sign(step), d), np.where(moved, qk, q_last)
-        signs.append(d)
-        lasts.append(q_last)
-    return np.array(signs), np.array(lasts)
 
 
 def feed(est, t, q, tau):
@@ -176,8 +161,9 @@ def test_one_pose_cannot_separate_the_in_plane_offset(paper_arm):
 def test_grasp_and_release_are_detected_fast(paper_arm):
     # 2 s empty, 2 s holding 0.273 kg, 2 s empty. A change is gated at first;
     # the CUSUM fires on its third sample (40 ms). After the reset the mass
-    # std per sample is ≈ 14 g (√2 σ over the 0.51 m lever difference), so 8
-    # samples give 5 g: 5 % of 0.273 kg (13.7 g) is 2.8σ at 0.2 s, more later.
+    # std per sample is ≈ 14 g (√2 σ over the 0.51 m²/s² difference of
+    # g·lever, g times 5.2 cm), so 8 samples give 5 g: 5 % of 0.273 kg
+    # (13.7 g) is 2.8σ at 0.2 s, more later.
     n = 100
     empty, loaded = Payload(0.0), Payload(LOAD)
     parts = [
@@ -769,8 +755,8 @@ def approach(arm, sides, n_hold=250, seed=0):
 )
 def test_direction_term_removes_the_coulomb_bias(paper_arm, sides):
     # At POS(45, 45) H's mass column is g·(lever1, lever2) = (1.54, 1.03)
-    # m/s² and m·cz's is −g on both joints: an equal offset on both is all
-    # m·cz, the mass sees (d1·F1 − d2·F2) / 0.51 m/s², 11.6 g for the
+    # m²/s² and m·cz's is −g on both joints: an equal offset on both is all
+    # m·cz, the mass sees (d1·F1 − d2·F2) / 0.51 m²/s², 11.6 g for the
     # servos' 0.0206 and 0.0147 N·m from one side (69 g mixed). Without
     # the term the estimate converges to that bias, > 8σ off; with it, to
     # the truth within 3σ. (Until a joint has moved more than

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from estimator_data import motion_signs
 
 from dynamics import AX18A, MX28, BaseMotion
 from estimator import BadSample, BadShape, Recording
@@ -162,6 +163,20 @@ def test_from_raw_speed_gives_velocity_and_acceleration():
         Recording.from_raw(t, SERVOS, ticks, load=load, speed_register=bad)
 
 
+def test_a_selection_keeps_the_whole_drop_report():
+    # 6 samples, 3 dropped: the report has as many rows as there are samples
+    t, ticks, load = _raw(6)
+    t = t.copy()
+    t[[1, 3, 5]] = np.nan
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load, on_bad="drop")
+    assert len(rec) == len(rec.raw["dropped"]) == 3
+    part = rec.select([0, 2])
+    assert [i for i, _, _ in part.raw["dropped"]] == [1, 3, 5]
+    np.testing.assert_array_equal(
+        part.raw["position_ticks"], rec.raw["position_ticks"][[0, 2]]
+    )
+
+
 def test_several_bad_times_are_all_dropped_and_named_by_their_index():
     t, ticks, load = _raw(12)
     t = t.copy()
@@ -187,3 +202,22 @@ def test_decoding_is_the_servo_conversion_column_by_column():
         np.testing.assert_array_equal(
             rec.tau[:, j], servo.fraction_to_torque(fraction, 11.1)
         )
+
+
+def test_last_motion_is_the_schmitt_trigger_and_survives_save_and_select(tmp_path):
+    # a random walk of flicker and steps past the 6 mrad threshold
+    rng = np.random.default_rng(5)
+    steps = rng.choice([0.0, 0.002, -0.002, 0.007, -0.007], (200, 2))
+    q = np.cumsum(steps, axis=0)
+    rec = Recording(np.arange(200) * 0.02, q, np.zeros((200, 2)))
+    expected = motion_signs(q)[0]
+    assert np.abs(expected).sum() > 0  # the walk moves both ways
+    np.testing.assert_array_equal(rec.last_motion, expected)
+    # a selection keeps each sample's direction, though it no longer sees
+    # the motion that set it; a saved recording keeps it too
+    part = rec.select(np.arange(100, 200))
+    np.testing.assert_array_equal(part.last_motion, expected[100:])
+    part.save(tmp_path / "part.npz")
+    np.testing.assert_array_equal(
+        Recording.load(tmp_path / "part.npz").last_motion, expected[100:]
+    )
