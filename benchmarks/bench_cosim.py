@@ -23,7 +23,7 @@ import numpy as np
 
 from cosim import Scenario, Stage, paper_series, paper_servos, simulate
 from cosim.demo import run_demo
-from cosim.evaluation import measurement_noise
+from cosim.evaluation import measurement_noise, settled
 from dynamics import ArmModel, Payload
 from estimator import BatchEstimator, cramer_rao_bound
 
@@ -40,15 +40,16 @@ def simulation_speed(arm) -> float:
     return float(np.median(ratios))
 
 
-def frictionless_efficiency(arm, runs: int, learned: bool) -> tuple[float, float]:
-    """Batch mass std / Cramér–Rao bound with frictionless servos (and its bound).
+def frictionless_efficiency(arm, runs: int) -> tuple[dict[str, float], float]:
+    """Batch mass std / Cramér–Rao bound with frictionless servos, and the bound.
 
     The bound is for the sensor noise the seeds change (one register unit of
     load noise plus quantisation): the AX-18A's hunting around its goal is
     deterministic, the same in every run, so it biases rather than spreads.
-    ``learned``: the fit learns its noise from its residuals, which weights
-    each joint by its whole jitter, hunting included; else it is given the
-    bound's noise model (an efficiency test proper).
+    Two fits of the same runs: given the bound's noise model (an efficiency
+    test proper), and learning the noise from the residuals, which weights
+    each joint by its whole jitter, hunting included. Returns ({"the bound's
+    noise": ratio, "noise learned": ratio}, the median bound [kg]).
     """
     servos = tuple(s.without_friction() for s in paper_servos())
     poses = ((45, 45), (30, 60), (60, 10), (0, 90))
@@ -60,16 +61,18 @@ def frictionless_efficiency(arm, runs: int, learned: bool) -> tuple[float, float
         for name, s in zip(arm.joint_names, servos, strict=True)
     }
     noise = measurement_noise(servos)
-    masses, bounds = [], []
+    fits = {"the bound's noise": noise, "noise learned": None}
+    masses = {label: [] for label in fits}
+    bounds = []
     for seed in range(runs):
         rec = simulate(scenario, arm, servos, seed=seed)
-        settled = rec.t >= scenario.starts[rec.truth["stage"].astype(int)] + 1.0
-        part = rec.select(settled)
-        given = None if learned else noise
-        estimate = BatchEstimator(arm, cal, noise_std=given).fit(part)
-        masses.append(estimate.mass)
+        part = rec.select(settled(scenario, rec, 1.0))
+        for label, given in fits.items():
+            estimate = BatchEstimator(arm, cal, noise_std=given).fit(part)
+            masses[label].append(estimate.mass)
         bounds.append(np.sqrt(cramer_rao_bound(arm, part, noise, Payload(0.273))[0, 0]))
-    return float(np.std(masses, ddof=1) / np.median(bounds)), float(np.median(bounds))
+    bound = float(np.median(bounds))
+    return {k: float(np.std(m, ddof=1) / bound) for k, m in masses.items()}, bound
 
 
 def main() -> None:
@@ -82,8 +85,8 @@ def main() -> None:
     if not args.skip_demo:
         with tempfile.TemporaryDirectory() as tmp:
             run_demo(tmp, progress=lambda text: print(text) if "\n" in text else None)
-    for learned, label in ((False, "the bound's noise"), (True, "noise learned")):
-        ratio, bound = frictionless_efficiency(arm, args.runs, learned)
+    ratios, bound = frictionless_efficiency(arm, args.runs)
+    for label, ratio in ratios.items():
         print(
             f"frictionless batch mass std / Cramér–Rao bound over {args.runs} "
             f"runs, {label}: {ratio:.2f} (bound {bound * 1000:.2f} g)"

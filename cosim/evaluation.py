@@ -90,7 +90,7 @@ def calibration_runs(arm: ArmModel, servos, seed: int = 1000, stage_duration=5.0
     for i, pose in enumerate(CALIBRATION_POSES):
         scenario = series_a(pose, CALIBRATION_MASSES, stage_duration=stage_duration)
         rec = simulate(scenario, arm, servos, seed=seed + i)
-        runs.append(rec.select(_settled(scenario, rec, skip=2.0)))
+        runs.append(rec.select(settled(scenario, rec, skip=2.0)))
     return runs
 
 
@@ -106,7 +106,11 @@ def fit_calibration(arm: ArmModel, servos=None, seed: int = 1000) -> Calibration
     return calibrate(arm, calibration_runs(arm, servos, seed), servos=specs)
 
 
-def _settled(scenario: Scenario, rec: Recording, skip: float, stage=None) -> np.ndarray:
+def settled(scenario: Scenario, rec: Recording, skip: float, stage=None) -> np.ndarray:
+    """Samples of ``rec`` at least ``skip`` [s] into their stage (N,) bool.
+
+    ``stage``: that stage's only (its index in ``scenario.stages``).
+    """
     stages = np.asarray(rec.truth["stage"], dtype=int)
     start = scenario.starts[stages]
     keep = rec.t >= start + skip
@@ -186,7 +190,7 @@ def evaluate(
     results = []
     ends = np.r_[scenario.starts[1:], scenario.duration]
     for k, stage in enumerate(scenario.stages):
-        sel = _settled(scenario, rec, skip, k)
+        sel = settled(scenario, rec, skip, k)
         truth = stage.payload_mass
         part = rec.select(sel)
         fit = batch.fit(part)

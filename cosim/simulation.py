@@ -104,9 +104,9 @@ def simulate(
     settling = BaseState(attitudes[0])
     starts = scenario.starts
     ends = list(starts[1:])
-    latency = max(s.latency for s in servos)
-    # (t, ticks, duty, speed) of the last steps, for the bus's latency
-    history: deque = deque(maxlen=int(np.ceil(latency / step)) + 2)
+    latency = np.array([s.latency for s in servos])  # each servo's own [s]
+    # (t, ticks, duty, speed) of the last steps, for the readings' latency
+    history: deque = deque(maxlen=int(np.ceil(latency.max() / step)) + 2)
 
     n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
     read_times = np.arange(n_reads) / scenario.rate
@@ -141,13 +141,15 @@ def simulate(
         )
         history.append((t, ticks, duty, v_next))
         while next_read < n_reads and t + 1e-12 >= read_times[next_read]:
-            old = history[0]  # the oldest, until the latency has passed
-            for entry in history:
-                if entry[0] <= t - latency + 1e-12:
-                    old = entry
-            rows["ticks"].append(old[1])
-            rows["duty"].append(old[2])
-            rows["speed"].append(old[3])
+            # per joint the newest step its latency has passed (the oldest
+            # kept until then)
+            times = np.array([entry[0] for entry in history])
+            due = (times[:, None] <= t - latency[None, :] + 1e-12).sum(axis=0)
+            pick = np.maximum(due - 1, 0)
+            for column, key in ((1, "ticks"), (2, "duty"), (3, "speed")):
+                rows[key].append(
+                    np.array([history[p][column][j] for j, p in enumerate(pick)])
+                )
             rows["tau"].append(motor + friction - viscous * v)
             rows["q"].append(q)
             rows["stuck"].append(held)

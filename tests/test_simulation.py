@@ -14,7 +14,7 @@ from cosim import (
     mx28,
     simulate,
 )
-from cosim.evaluation import measurement_noise
+from cosim.evaluation import measurement_noise, settled
 from cosim.friction import friction_step
 from dynamics import AX18A, MX28, Payload
 
@@ -35,11 +35,10 @@ def held(paper_arm):
 def test_plant_at_rest_matches_the_model_within_the_friction_band(paper_arm, held):
     scenario, rec, servos = held
     # at rest: stuck by friction (an AX-18A with little load may hunt instead)
-    settled = rec.t >= scenario.starts[rec.truth["stage"].astype(int)] + 1.5
-    settled &= rec.truth["stuck"].all(axis=1)
-    assert settled.sum() > 50
+    at_rest = settled(scenario, rec, 1.5) & rec.truth["stuck"].all(axis=1)
+    assert at_rest.sum() > 50
     stiction = np.array([s.stiction for s in servos])
-    for k in np.flatnonzero(settled):
+    for k in np.flatnonzero(at_rest):
         stage = scenario.stages[int(rec.truth["stage"][k])]
         payload = Payload(stage.payload_mass, stage.payload_com)
         model = paper_arm.joint_torques(rec.truth["q"][k], payload=payload)
@@ -52,9 +51,9 @@ def test_plant_at_rest_matches_the_model_within_the_friction_band(paper_arm, hel
     # unit of the motor's
     torque_per_duty = np.array([s.torque_per_duty for s in servos])
     offset = np.array([s.load_offset for s in servos])
-    duty = -(rec.raw["load_fraction"][settled] * 1024) - offset  # motor sense
+    duty = -(rec.raw["load_fraction"][at_rest] * 1024) - offset  # motor sense
     motor = duty * torque_per_duty
-    model = rec.truth["tau"][settled]
+    model = rec.truth["tau"][at_rest]
     assert (np.abs(motor - model) <= stiction + 0.5 * torque_per_duty).all()
 
 
@@ -85,9 +84,11 @@ def test_read_rate_and_timeline(held):
     scenario, rec, _ = held
     np.testing.assert_allclose(np.diff(rec.t), 1 / scenario.rate, atol=1e-12)
     assert len(rec) == round(scenario.duration * scenario.rate)
+    # each read belongs to the stage running at its time
+    stage = np.searchsorted(scenario.starts, rec.t, side="right") - 1
+    np.testing.assert_array_equal(rec.truth["stage"], stage)
     np.testing.assert_array_equal(
-        rec.truth["mass"],
-        [scenario.stages[int(k)].payload_mass for k in rec.truth["stage"]],
+        rec.truth["mass"], [scenario.stages[k].payload_mass for k in stage]
     )
 
 
@@ -180,3 +181,17 @@ def test_servo_count_must_match_the_arm(paper_arm):
     scenario = Scenario("x", (Stage("a", 1.0, (45, 45)),))
     with pytest.raises(ScenarioError, match="servo"):
         simulate(scenario, paper_arm, servo=(mx28(),))
+
+
+def test_each_servo_reads_with_its_own_latency(paper_arm):
+    # the MX-28's readings a read (20 ms at 50 Hz) late, the AX-18A's on time
+    scenario = Scenario("move", (Stage("a", 0.5, (0, 90)), Stage("b", 0.5, (20, 70))))
+    quiet = dict(load_noise=0.0)
+    on_time = simulate(scenario, paper_arm, (mx28(**quiet), ax18a(**quiet)), seed=1)
+    late = simulate(
+        scenario, paper_arm, (mx28(latency=0.02, **quiet), ax18a(**quiet)), seed=1
+    )
+    for key in ("position_ticks", "load_register", "speed_register"):
+        np.testing.assert_array_equal(late.raw[key][1:, 0], on_time.raw[key][:-1, 0])
+        np.testing.assert_array_equal(late.raw[key][:, 1], on_time.raw[key][:, 1])
+    assert (np.diff(on_time.raw["position_ticks"][:, 0]) != 0).any()  # it moves
