@@ -17,6 +17,7 @@ from .payload_model import (
     hold_static_poses,
     identifiable_mask,
     marginal_covariance,
+    mask_covariance,
     point_mass_parameters,
     regression_data,
 )
@@ -304,11 +305,7 @@ class BatchEstimator:
         # off, a friction band too narrow) widens its covariance accordingly
         dof = max(residual.size - int(mask_all.sum()), 1)
         chi2 = gls_chi2(residual, *noise.gls_terms())
-        cov = cov * max(1.0, chi2 / dof)
-        cov[~mask_all, :] = np.nan
-        cov[:, ~mask_all] = np.nan
-        cov[fixed, :] = 0.0
-        cov[:, fixed] = 0.0
+        cov = mask_covariance(cov * max(1.0, chi2 / dof), mask_all, fixed)
         # an estimated value pinned at its box is no Gaussian estimate: its
         # covariance says nothing (m = 0, "no load", is an answer, though)
         lo, hi = self._bounds()

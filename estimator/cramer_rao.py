@@ -8,7 +8,12 @@ import numpy as np
 
 from dynamics import ArmModel, Payload
 
-from .payload_model import identifiable_mask, marginal_covariance, regression_data
+from .payload_model import (
+    identifiable_mask,
+    marginal_covariance,
+    mask_covariance,
+    regression_data,
+)
 from .recording import Recording
 
 
@@ -61,8 +66,4 @@ def cramer_rao_bound(
     if theta[0] <= 0.0:
         mask[1:] = False
     bound, _ = marginal_covariance(stacked.T @ stacked)
-    bound[~mask, :] = np.nan
-    bound[:, ~mask] = np.nan
-    bound[known, :] = 0.0
-    bound[:, known] = 0.0
-    return bound
+    return mask_covariance(bound, mask, known)

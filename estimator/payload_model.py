@@ -180,6 +180,21 @@ def identifiable_mask(
     return mask, rank
 
 
+def mask_covariance(cov: np.ndarray, mask, fixed) -> np.ndarray:
+    """``cov`` with NaN where undetermined and 0 where known.
+
+    Rows and columns where ``mask`` is False (the data do not determine that
+    component) become NaN; where ``fixed`` (known beforehand), 0.
+    """
+    cov = cov.copy()
+    mask, fixed = np.asarray(mask, dtype=bool), np.asarray(fixed, dtype=bool)
+    cov[~mask, :] = np.nan
+    cov[:, ~mask] = np.nan
+    cov[fixed, :] = 0.0
+    cov[:, fixed] = 0.0
+    return cov
+
+
 def marginal_covariance(
     info: np.ndarray, rtol: float = 1e-7
 ) -> tuple[np.ndarray, float]:
