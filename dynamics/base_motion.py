@@ -35,16 +35,21 @@ def _normalised_quaternion(name: str, value: object) -> np.ndarray:
     return quat / norm
 
 
+def rotation_rows(x, y, z, w) -> list[list]:
+    """Rows of the rotation matrix of the unit quaternion (x, y, z, w).
+
+    Plain arithmetic, so numbers and CasADi symbols alike (the twin's copy).
+    """
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ]
+
+
 def quaternion_xyzw_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion given as ``(x, y, z, w)``."""
-    x, y, z, w = quat_xyzw
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return np.array(rotation_rows(*quat_xyzw))
 
 
 @dataclass(frozen=True, eq=False)

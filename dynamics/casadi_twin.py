@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from .base_motion import GRAVITY_WORLD, BaseMotion
+from .base_motion import GRAVITY_WORLD, BaseMotion, rotation_rows
 from .payload import Payload
 
 TORQUES_NAME = "skyscale_torques"
@@ -34,22 +34,14 @@ REGRESSOR_NAME = "skyscale_regressor"
 
 
 def _rotation_xyzw(quat) -> ca.SX:
-    x, y, z, w = (quat[i] / ca.norm_2(quat) for i in range(4))
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
-        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
-        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
-    )
+    rows = rotation_rows(*(quat[i] / ca.norm_2(quat) for i in range(4)))
+    return ca.vertcat(*(ca.horzcat(*row) for row in rows))
 
 
 def _axis_rotation(axis: np.ndarray, angle) -> ca.SX:
     """Rodrigues' formula for a unit axis and a symbolic angle."""
-    k = ca.SX(_skew(axis))
+    k = ca.SX(pin.skew(np.asarray(axis, dtype=float)))
     return ca.SX.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
-
-
-def _skew(u) -> np.ndarray:
-    return np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
 
 
 class _Motion:
