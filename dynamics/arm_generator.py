@@ -124,6 +124,8 @@ class ArmSpec:
             (0.0, 0.0, -self.l2),
             "estimated: two printed fingers with screws, centred on the grasp point",
         )
+        # assumed: the gripper servo's case sits 2.5 case offsets (25 mm)
+        # above the grasp point, behind the fingers it drives
         gripper_case = (0.0, 0.0, -self.l2 + 2.5 * off)
         parts = {
             # Joint 1's servo case is bolted to the UAV: it loads no joint.

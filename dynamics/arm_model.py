@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from .base_motion import GRAVITY, BaseMotion
+from .casadi_twin import CasadiTwin
 from .exceptions import InvalidInput, URDFError
 from .payload import Payload, RigidInertia
 from .resources import urdf_path
@@ -304,7 +305,5 @@ class ArmModel:
     def casadi_twin(self):
         """The CasADi twin of this model, built once (:mod:`dynamics.casadi_twin`)."""
         if self._twin is None:
-            from .casadi_twin import CasadiTwin
-
             self._twin = CasadiTwin(self)
         return self._twin

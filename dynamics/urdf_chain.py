@@ -11,7 +11,6 @@ be a degree of freedom the servo readings say nothing about.
 
 from __future__ import annotations
 
-import copy
 import io
 from dataclasses import dataclass
 from pathlib import Path
@@ -140,7 +139,7 @@ def load_chain(
             raise URDFError(source, "no such file")
     else:
         file, source = None, "<string>"
-    robot = copy.deepcopy(_parse(source, text, file).robot)
+    robot = _parse(source, text, file).robot  # freshly parsed: ours to edit
     links = [link.name for link in robot.links]
     for frame, role in ((mount_frame, "mount"), (tool_frame, "tool")):
         if frame not in links:

@@ -6,14 +6,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dynamics.validation import frozen
+
 #: Order of the estimated parameters in ``covariance`` and ``identifiable``.
 PARAMETERS = ("mass", "cx", "cy", "cz")
 
 
 def _frozen(value, shape) -> np.ndarray:
-    arr = np.array(value, dtype=float).reshape(shape)
-    arr.flags.writeable = False
-    return arr
+    return frozen(np.array(value, dtype=float).reshape(shape))
 
 
 @dataclass(frozen=True, eq=False)

@@ -69,7 +69,7 @@ class DrakeArm:
             base.linear_acceleration + np.cross(alpha, r) + np.cross(w, np.cross(w, r))
         )
         vdot = np.zeros(plant.num_velocities())
-        for joint, qi, vi, ai in zip(self.joints, q, v, a, strict=False):
+        for joint, qi, vi, ai in zip(self.joints, q, v, a, strict=True):
             plant.SetPositions(
                 ctx, _set(plant.GetPositions(ctx), joint.position_start(), qi)
             )
@@ -119,7 +119,7 @@ def drake_composite(drake: DrakeArm, q, whole_vehicle: bool = False):
     plant = drake.plant
     ctx = plant.CreateDefaultContext() if whole_vehicle else drake.context
     plant.SetFreeBodyPose(ctx, drake.root, drake.X_MB)  # mount frame = world
-    for joint, qi in zip(drake.joints, q, strict=False):
+    for joint, qi in zip(drake.joints, q, strict=True):
         plant.SetPositions(
             ctx, _set(plant.GetPositions(ctx), joint.position_start(), qi)
         )

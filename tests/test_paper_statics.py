@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from paper_closed_form import PlanarArm
 
-from dynamics import Payload, urdf_path
+from dynamics import GRAVITY, Payload, urdf_path
 
 PAPER_POSES = [(0, 90), (45, 45), (90, 0)]
 PAPER_MASSES = [0.0, 0.138, 0.273, 0.360]
@@ -55,8 +55,8 @@ def test_equations_5_and_6_recover_the_mass(paper_arm, planar, pose, mass):
     alpha, beta = np.radians(pose)
     tau = paper_arm.joint_torques([alpha, beta], payload=Payload(mass))
     from_1, from_2 = planar.payload_force(alpha, beta, tau)
-    assert from_1 / 9.81 == pytest.approx(mass, rel=1e-10)
-    assert from_2 / 9.81 == pytest.approx(mass, rel=1e-10)
+    assert from_1 / GRAVITY == pytest.approx(mass, rel=1e-10)
+    assert from_2 / GRAVITY == pytest.approx(mass, rel=1e-10)
 
 
 @pytest.mark.parametrize("pose", [(45, 45), (30, 20), (-60, 100), (80, -30)])
