@@ -9,9 +9,12 @@ import numpy as np
 from .exceptions import InvalidInput
 from .validation import as_scalar, as_vector, frozen
 
-#: Slack for the inertia checks [kg·m²]: URDF files print inertias with a few
-#: significant digits, so exact triangle inequalities fail by rounding.
-_INERTIA_SLACK = 1e-12
+#: Slack of the inertia checks, relative to the largest principal moment [-]:
+#: URDF files print inertias with a few significant digits (four round by up
+#: to 5e-4 of a value), so exact triangle inequalities fail by rounding; with
+#: an absolute floor [kg·m²] for a body of no inertia at all.
+_INERTIA_SLACK = 5e-4
+_INERTIA_FLOOR = 1e-12
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -29,16 +32,17 @@ def _checked_inertia(value: object, mass: float) -> np.ndarray:
         raise InvalidInput("inertia", value, f"must be 3×3, is {inertia.shape}")
     if not np.isfinite(inertia).all():
         raise InvalidInput("inertia", value, "holds NaN or inf")
-    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=_INERTIA_SLACK):
+    slack = max(_INERTIA_SLACK * np.abs(inertia).max(), _INERTIA_FLOOR)
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=slack):
         raise InvalidInput("inertia", value, "is not symmetric")
     principal = np.linalg.eigvalsh(inertia)
-    if principal[0] < -_INERTIA_SLACK:
+    if principal[0] < -slack:
         raise InvalidInput("inertia", value, "is not positive semi-definite")
-    if principal[0] + principal[1] < principal[2] - _INERTIA_SLACK:
+    if principal[0] + principal[1] < principal[2] - slack:
         raise InvalidInput(
             "inertia", value, "violates the triangle inequality of a rigid body"
         )
-    if mass == 0.0 and principal[2] > _INERTIA_SLACK:
+    if mass == 0.0 and principal[2] > _INERTIA_FLOOR:
         raise InvalidInput("inertia", value, "is non-zero for a massless body")
     return inertia
 

@@ -131,12 +131,20 @@ def test_base_of_the_wrong_type(paper_arm):
         ({"mass": 0.1, "com": (0, 0)}, "com"),
         ({"mass": 0.1, "inertia": -np.eye(3)}, "inertia"),
         ({"mass": 0.1, "inertia": np.diag([1.0, 1.0, 3.0])}, "inertia"),  # triangle
+        ({"mass": 0.1, "inertia": np.diag([1.0, 1.0, 2.01])}, "inertia"),  # by 0.5 %
     ],
 )
 def test_bad_payload_names_the_field(kwargs, field):
     with pytest.raises(InvalidInput) as err:
         Payload(**kwargs)
     assert err.value.argument == field
+
+
+def test_a_thin_plate_printed_to_four_digits_is_a_rigid_body():
+    # Izz = Ixx + Iyy exactly, 2.468e-4, printed 0.0002469: the triangle
+    # inequality fails by the rounding, 4e-4 of the value
+    plate = Payload(0.1, inertia=np.diag([0.0001234, 0.0001234, 0.0002469]))
+    assert plate.inertia[2, 2] == 0.0002469
 
 
 def test_unnormalised_quaternion_reaches_the_user(paper_arm):
