@@ -88,7 +88,7 @@ def simulate(
     coulomb = np.array([s.coulomb for s in servos])
     stiction = np.array([s.stiction for s in servos])
     viscous = np.array([s.viscous for s in servos])
-    rad_per_tick = np.radians([s.deg_per_tick for s in specs])
+    deg_per_tick = np.array([s.deg_per_tick for s in specs])
     centre = np.array([s.centre_tick for s in specs])
     goals = [
         np.array(
@@ -132,7 +132,9 @@ def simulate(
             base = settling
         else:
             base = base_state(stage, t - starts[k], attitudes[k])
-        ticks = np.round(q / rad_per_tick) + centre  # the encoder
+        # the encoder, rounded as ServoSpec.rad_to_ticks does (without its
+        # checks: this runs every step)
+        ticks = np.rint(np.degrees(q) / deg_per_tick) + centre
         duty = controller.duty(goals[k], ticks, step)
         motor = controller.motor_torque(duty, v)
         mass, rhs = plant.dynamics(q, v, base)

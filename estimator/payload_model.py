@@ -145,6 +145,13 @@ def hold_static_poses(data: RegressionData, windows: np.ndarray) -> RegressionDa
     (errors in variables) puts a spurious slope into the mass: at no load
     about 13 g on the paper's POS(45, 45), against 1 g held. A moving arm
     ends a window at once, so its motion is modelled sample by sample.
+
+    The model's outputs are averaged, not its inputs: the model is linear in
+    π, so exact readings and the held model agree exactly in each window's
+    mean, where the model at the window's mean kinematics would be off by
+    their second-order spread. The price: a UAV tilting slowly within one
+    window (under ``SHAKING``) is averaged too, which widens the noise the
+    fit learns (conservative, not biased).
     """
     return replace(
         data,
