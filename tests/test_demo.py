@@ -133,6 +133,7 @@ def test_table_one_running_averages_match_the_paper(demo):
         assert abs(row["sim_runavg20"] - row["paper_runavg20"]) < tolerance, row
 
 
+@pytest.mark.slow
 def test_targets_count_every_stage_and_each_load_change(demo):
     _, api_dir, *_, lines, _ = demo
     _, rows = _rows(api_dir / "summary.csv")
