@@ -18,8 +18,8 @@ POSES = [(45, 45), (30, 60), (60, 10), (0, 90)]
 
 
 @pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_urdf()
+def arm(paper_arm) -> ArmModel:
+    return paper_arm  # the session's (conftest), under this module's name
 
 
 @pytest.mark.parametrize(

@@ -26,8 +26,8 @@ MASSES = [0.0, 0.138, 0.273, 0.360]
 
 
 @pytest.fixture(scope="module")
-def arm() -> ArmModel:
-    return ArmModel.from_urdf()
+def arm(paper_arm) -> ArmModel:
+    return paper_arm  # the session's (conftest), under this module's name
 
 
 def _servo_run(arm, mass, rng, poses=POSES, samples=100, noise=1e-4) -> Recording:
