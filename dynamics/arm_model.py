@@ -293,11 +293,11 @@ class ArmModel:
         total = pin.Inertia.Zero()
         for i in range(2, model.njoints):
             total += data.oMi[i].act(model.inertias[i])
-        result = _rigid_inertia(total)
         pi = self._payload_params(payload)
-        if pi is not None and payload.mass > 0.0:
+        if pi is not None and payload.mass > 0.0:  # welded at the tool
             tool = data.oMf[self.tool_frame_id]
-            result = result + payload.transformed(tool.rotation, tool.translation)
+            total += tool.act(pin.Inertia.FromDynamicParameters(pi))
+        result = _rigid_inertia(total)
         if vehicle is not None:
             result = result + vehicle
         return result

@@ -109,21 +109,6 @@ class RigidInertia:
             ]
         )
 
-    def transformed(
-        self, rotation: np.ndarray, translation: np.ndarray
-    ) -> RigidInertia:
-        """The same body described in a parent frame.
-
-        Args:
-            rotation: Rotation from this frame to the parent (3×3).
-            translation: This frame's origin in the parent [m].
-        """
-        return RigidInertia(
-            self.mass,
-            rotation @ self.com + translation,
-            rotation @ self.inertia @ rotation.T,
-        )
-
     def __add__(self, other: RigidInertia) -> RigidInertia:
         """Two bodies, both described in the same frame, as one rigid body."""
         mass = self.mass + other.mass
