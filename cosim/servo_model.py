@@ -68,6 +68,13 @@ class ServoModel:
             compensation and correction factors imply for its servos).
         load_noise: Std of the Present Load reading [register units].
         latency: Age of a reading when it reaches the bus [s].
+        read_jitter: When, after its nominal time, a read samples the servo
+            [s]: uniform in [0, read_jitter], independently per read
+            (assumed 4 ms: the USB-serial adapter's 1 ms latency timer and
+            the host's scheduling). The bus runs on the host's clock, not the
+            servo's control loop, so a read meets the controller at a random
+            phase of its loop; reads locked to the loop would see a limit
+            cycle at the loop's rate at one phase only.
     """
 
     spec: ServoSpec
@@ -89,6 +96,7 @@ class ServoModel:
     load_offset: float = 0.0
     load_noise: float = 1.0
     latency: float = 0.0
+    read_jitter: float = 0.004
 
     def __post_init__(self) -> None:
         low, high = self.spec.voltage_range
@@ -116,6 +124,7 @@ class ServoModel:
             "rotor_inertia",
             "load_noise",
             "latency",
+            "read_jitter",
             "p_gain",
             "i_gain",
             "d_gain",

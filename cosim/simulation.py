@@ -105,8 +105,17 @@ def simulate(
     starts = scenario.starts
     ends = list(starts[1:])
     latency = np.array([s.latency for s in servos])  # each servo's own [s]
+    jitter = np.array([s.read_jitter for s in servos])
+    if jitter.max() >= 1.0 / scenario.rate:
+        raise ScenarioError(
+            "servo.read_jitter",
+            float(jitter.max()),
+            f"must be below the read period {1.0 / scenario.rate} s",
+        )
     # (t, ticks, duty, speed) of the last steps, for the readings' latency
-    history: deque = deque(maxlen=int(np.ceil(latency.max() / step)) + 2)
+    history: deque = deque(
+        maxlen=int(np.ceil((latency.max() + jitter.max()) / step)) + 2
+    )
 
     n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
     read_times = np.arange(n_reads) / scenario.rate
@@ -114,6 +123,13 @@ def simulate(
     load_noise = load_noise * np.random.default_rng(seed).standard_normal(
         (n_reads, arm.nq)
     )
+    # when each read really samples each servo: its nominal time, a random
+    # phase of the control loop later (its own stream: the noise stays put)
+    sampled = read_times[:, None] + jitter * np.random.default_rng([seed, 1]).uniform(
+        size=(n_reads, arm.nq)
+    )
+    due_at = sampled.max(axis=1)  # the step at which every servo has answered
+    # the history's columns after t, in order, then what is recorded per read
     keys = ("ticks", "duty", "speed", "tau", "q", "stuck", "base", "stage")
     rows = {key: [] for key in keys}
     q = scenario.start_pose()
@@ -141,22 +157,25 @@ def simulate(
         friction, v_next, held = friction_step(
             mass, rhs + motor - viscous * v, v, step, coulomb, stiction
         )
-        history.append((t, ticks, duty, v_next))
-        while next_read < n_reads and t + 1e-12 >= read_times[next_read]:
-            # per joint the newest step its latency has passed (the oldest
-            # kept until then)
+        history.append(
+            (t, ticks, duty, v_next, motor + friction - viscous * v, q, held, base)
+        )
+        while next_read < n_reads and t + 1e-12 >= due_at[next_read]:
+            # per joint the newest step at its sampling time: its registers
+            # less its latency, the truth without (the oldest kept until then)
             times = np.array([entry[0] for entry in history])
-            due = (times[:, None] <= t - latency[None, :] + 1e-12).sum(axis=0)
-            pick = np.maximum(due - 1, 0)
-            for column, key in ((1, "ticks"), (2, "duty"), (3, "speed")):
-                rows[key].append(
-                    np.array([history[p][column][j] for j, p in enumerate(pick)])
-                )
-            rows["tau"].append(motor + friction - viscous * v)
-            rows["q"].append(q)
-            rows["stuck"].append(held)
-            rows["base"].append(base.motion_vector())
-            rows["stage"].append(k)
+            now = sampled[next_read]
+            for lag, columns in ((latency, (1, 2, 3)), (np.zeros(arm.nq), (4, 5, 6))):
+                due = (times[:, None] <= (now - lag)[None, :] + 1e-12).sum(axis=0)
+                pick = np.maximum(due - 1, 0)
+                for column in columns:
+                    rows[keys[column - 1]].append(
+                        np.array([history[p][column][j] for j, p in enumerate(pick)])
+                    )
+            # the UAV's motion at the read's time stamp (its IMU is not the bus)
+            at = int((times <= read_times[next_read] + 1e-12).sum()) - 1
+            rows["base"].append(history[max(at, 0)][7].motion_vector())
+            rows["stage"].append(bisect.bisect_right(ends, read_times[next_read]))
             next_read += 1
         q = q + step * v_next
         v = v_next

@@ -158,7 +158,7 @@ def test_bad_servo_value_is_refused_naming_the_field():
     with pytest.raises(ScenarioError) as err:
         mx28(coulomb=-0.01)
     assert err.value.field == "servo.coulomb"
-    for field in ("stiction", "load_offset"):
+    for field in ("stiction", "load_offset", "read_jitter"):
         with pytest.raises(ScenarioError) as err:
             mx28(**{field: float("nan")})
         assert err.value.field == f"servo.{field}"
@@ -185,8 +185,9 @@ def test_servo_count_must_match_the_arm(paper_arm):
 
 def test_each_servo_reads_with_its_own_latency(paper_arm):
     # the MX-28's readings a read (20 ms at 50 Hz) late, the AX-18A's on time
+    # (reads locked to the control loop, so that a read late is the read before)
     scenario = Scenario("move", (Stage("a", 0.5, (0, 90)), Stage("b", 0.5, (20, 70))))
-    quiet = dict(load_noise=0.0)
+    quiet = dict(load_noise=0.0, read_jitter=0.0)
     on_time = simulate(scenario, paper_arm, (mx28(**quiet), ax18a(**quiet)), seed=1)
     late = simulate(
         scenario, paper_arm, (mx28(latency=0.02, **quiet), ax18a(**quiet)), seed=1
@@ -195,3 +196,28 @@ def test_each_servo_reads_with_its_own_latency(paper_arm):
         np.testing.assert_array_equal(late.raw[key][1:, 0], on_time.raw[key][:-1, 0])
         np.testing.assert_array_equal(late.raw[key][:, 1], on_time.raw[key][:, 1])
     assert (np.diff(on_time.raw["position_ticks"][:, 0]) != 0).any()  # it moves
+
+
+def test_reads_meet_the_control_loop_at_random_phases(paper_arm):
+    # An AX-18A holding 360 g at POS(45, 45) chatters across a tick edge at
+    # the loop's rate, its duty a punch (32 units) apart on alternate steps.
+    # Reads locked to the loop (20 ms = 10 steps) see one of the two levels
+    # only, and a still encoder; reads at random phases see both.
+    scenario = Scenario("hold", (Stage("a", 4.0, (45, 45), 0.36),))
+    upper = []
+    for jitter in (0.0, 0.004):
+        servos = (mx28(read_jitter=jitter), ax18a(read_jitter=jitter))
+        rec = simulate(scenario, paper_arm, servos, seed=0)
+        load = rec.raw["load_register"][rec.t >= 2.0, 1]
+        # the levels are 32 units apart, the noise a unit
+        upper.append(np.mean(load > load.min() + 16))
+    assert upper[0] in (0.0, 1.0)  # locked: one level
+    assert 0.2 < upper[1] < 0.8  # random phases: both, each in a good share
+
+
+def test_read_jitter_must_stay_within_a_read_period(paper_arm):
+    scenario = Scenario("x", (Stage("a", 0.2, (45, 45)),), rate=100.0)
+    servos = (mx28(read_jitter=0.01), ax18a())
+    with pytest.raises(ScenarioError) as err:
+        simulate(scenario, paper_arm, servos)
+    assert err.value.field == "servo.read_jitter"
