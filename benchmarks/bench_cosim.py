@@ -9,8 +9,9 @@ batch fit's mass std over seeded runs divided by the Cramér–Rao bound.
 
 Targets (issue 4, 2-core machine): simulation ≥ 20× real time; skyscale's
 mass error ≤ ⅓ of the paper algorithm's on every stage; online settling to
-5 % within 0.2 s; frictionless batch std ≤ 1.2 × the bound (given the
-bound's noise model; also shown with the noise learned from the residuals).
+5 % within 0.2 s; frictionless batch std ≤ 1.2 × the bound (reads locked
+to the servos' control loop, given the bound's noise model; also shown with
+the noise learned from the residuals, and for reads at random phases).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -40,39 +42,66 @@ def simulation_speed(arm) -> float:
     return float(np.median(ratios))
 
 
-def frictionless_efficiency(arm, runs: int) -> tuple[dict[str, float], float]:
+def frictionless_efficiency(arm, runs: int) -> dict[str, tuple[float, float]]:
     """Batch mass std / Cramér–Rao bound with frictionless servos, and the bound.
 
-    The bound is for the sensor noise the seeds change (one register unit of
-    load noise plus quantisation): the AX-18A's hunting around its goal is
-    deterministic, the same in every run, so it biases rather than spreads.
-    Two fits of the same runs: given the bound's noise model (an efficiency
-    test proper), and learning the noise from the residuals, which weights
-    each joint by its whole jitter, hunting included. Returns ({"the bound's
-    noise": ratio, "noise learned": ratio}, the median bound [kg]).
+    Without friction the AX-18A hunts around its goal, a limit cycle at the
+    control loop's rate that is the same in every run. Three fits:
+
+    * reads locked to the loop (``read_jitter`` 0), so that the seeds change
+      only the sensor noise (one register unit plus quantisation): the fit
+      given the bound's noise model (the efficiency test proper), and the
+      fit learning the noise from its residuals (which weights each joint by
+      its whole jitter, hunting included), both against that bound;
+    * reads at random phases of the loop (the default): the limit cycle is
+      read as noise then, which the sensor-noise bound lacks, so the fit
+      learning its noise is held against the bound for the noise it learned
+      (median over the runs). Below 1 there: that white noise per joint
+      overstates what the hunting does to the mass, so the σ the fit
+      reports is conservative.
+
+    Returns label → (ratio, the median bound [kg]).
     """
-    servos = tuple(s.without_friction() for s in paper_servos())
     poses = ((45, 45), (30, 60), (60, 10), (0, 90))
     stages = tuple(Stage(f"{p}", 3.0, p, 0.273) for p in poses)
     scenario = Scenario("frictionless", stages)
-    # the servos' exact calibration, so that what is measured is the estimator
-    cal = {
-        name: s.exact_calibration()
-        for name, s in zip(arm.joint_names, servos, strict=True)
-    }
-    noise = measurement_noise(servos)
-    fits = {"the bound's noise": noise, "noise learned": None}
-    masses = {label: [] for label in fits}
-    bounds = []
-    for seed in range(runs):
-        rec = simulate(scenario, arm, servos, seed=seed)
-        part = rec.select(settled(scenario, rec, 1.0))
-        for label, given in fits.items():
-            estimate = BatchEstimator(arm, cal, noise_std=given).fit(part)
-            masses[label].append(estimate.mass)
-        bounds.append(np.sqrt(cramer_rao_bound(arm, part, noise, Payload(0.273))[0, 0]))
-    bound = float(np.median(bounds))
-    return {k: float(np.std(m, ddof=1) / bound) for k, m in masses.items()}, bound
+    out = {}
+    for jitter in (0.0, None):
+        servos = tuple(s.without_friction() for s in paper_servos())
+        if jitter is not None:
+            servos = tuple(replace(s, read_jitter=jitter) for s in servos)
+        # the servos' exact calibration, so that what is measured is the estimator
+        cal = {
+            name: s.exact_calibration()
+            for name, s in zip(arm.joint_names, servos, strict=True)
+        }
+        noise = measurement_noise(servos)
+        fits = {"bound's noise": noise} if jitter is not None else {}
+        fits["noise learned"] = None
+        masses = {label: [] for label in fits}
+        learned, parts = [], []
+        for seed in range(runs):
+            rec = simulate(scenario, arm, servos, seed=seed)
+            part = rec.select(settled(scenario, rec, 1.0))
+            parts.append(part)
+            for label, given in fits.items():
+                estimate = BatchEstimator(arm, cal, noise_std=given).fit(part)
+                masses[label].append(estimate.mass)
+                if given is None:
+                    learned.append(estimate.extras["noise_std"])
+        reads = "locked reads" if jitter is not None else "random-phase reads"
+        for label, m in masses.items():
+            given = noise if jitter is not None else np.median(learned, axis=0)
+            bound = float(
+                np.median(
+                    [
+                        np.sqrt(cramer_rao_bound(arm, p, given, Payload(0.273))[0, 0])
+                        for p in parts
+                    ]
+                )
+            )
+            out[f"{reads}, {label}"] = (float(np.std(m, ddof=1) / bound), bound)
+    return out
 
 
 def main() -> None:
@@ -85,8 +114,7 @@ def main() -> None:
     if not args.skip_demo:
         with tempfile.TemporaryDirectory() as tmp:
             run_demo(tmp, progress=lambda text: print(text) if "\n" in text else None)
-    ratios, bound = frictionless_efficiency(arm, args.runs)
-    for label, ratio in ratios.items():
+    for label, (ratio, bound) in frictionless_efficiency(arm, args.runs).items():
         print(
             f"frictionless batch mass std / Cramér–Rao bound over {args.runs} "
             f"runs, {label}: {ratio:.2f} (bound {bound * 1000:.2f} g)"
