@@ -4,8 +4,10 @@
 
 Prints: the simulation's speed against real time (median over the paper's
 six runs), the accuracy table of every estimator on every stage (what
-``skyscale demo`` prints), and, with the gears' friction switched off, the
-batch fit's mass std over seeded runs divided by the Cramér–Rao bound.
+``skyscale demo`` prints), the batch fit's error at POS(0, 90) given the
+servos' exact calibration (what friction alone leaves), and, with the gears'
+friction switched off, the batch fit's mass std over seeded runs divided by
+the Cramér–Rao bound.
 
 Targets (issue 4, 2-core machine): simulation ≥ 20× real time; skyscale's
 mass error ≤ ⅓ of the paper algorithm's on every stage; online settling to
@@ -23,7 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from cosim import Scenario, Stage, paper_series, paper_servos, simulate
+from cosim import Scenario, Stage, paper_series, paper_servos, series_a, simulate
 from cosim.demo import run_demo
 from cosim.evaluation import measurement_noise, settled
 from dynamics import ArmModel, Payload
@@ -104,6 +106,29 @@ def frictionless_efficiency(arm, runs: int) -> dict[str, tuple[float, float]]:
     return out
 
 
+def friction_floor(arm) -> list[tuple[str, float]]:
+    """Batch error per stage of series A at POS(0, 90) with exact calibrations.
+
+    The servos' exact calibration (gain, offset, back-EMF; no direction
+    term) and a 20 mN·m friction band: what is left is what the servos' held
+    friction and hunting put in the readings, which no calibration removes.
+    Returns (stage, error [kg]) per stage (seed 0, as the demo's run).
+    """
+    servos = paper_servos()
+    cal = {
+        name: replace(s.exact_calibration(), friction=0.02)
+        for name, s in zip(arm.joint_names, servos, strict=True)
+    }
+    scenario = series_a((0, 90))
+    rec = simulate(scenario, arm, servos, seed=0)
+    batch = BatchEstimator(arm, cal, com_bounds=((0.0, 0.0),) * 3)
+    out = []
+    for k, stage in enumerate(scenario.stages):
+        fit = batch.fit(rec.select(settled(scenario, rec, 2.0, k)))
+        out.append((stage.name, fit.mass - stage.payload_mass))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=30, help="frictionless runs")
@@ -114,6 +139,10 @@ def main() -> None:
     if not args.skip_demo:
         with tempfile.TemporaryDirectory() as tmp:
             run_demo(tmp, progress=lambda text: print(text) if "\n" in text else None)
+    floor = ", ".join(
+        f"{name} {err * 1000:+.1f} g" for name, err in friction_floor(arm)
+    )
+    print(f"A0-90 batch error with the servos' exact calibration: {floor}")
     for label, (ratio, bound) in frictionless_efficiency(arm, args.runs).items():
         print(
             f"frictionless batch mass std / Cramér–Rao bound over {args.runs} "
