@@ -29,6 +29,8 @@ from .segments import (
     gls_normal_equations,
     rest_windows,
     segment_means,
+    segment_rows,
+    shaking_samples,
 )
 
 
@@ -151,8 +153,8 @@ class BatchEstimator:
             # the gain
             windows = rest_windows(used.q, used.v, labels)
             data = hold_static_poses(data, windows)
-        held = np.array([cal.friction for cal in self.calibrations]) ** 2 / 3
         cals = self.calibrations
+        held = self._held(used, labels)
         reading_cal = data.calibrated(cals)
         rows = None
         if self.fit_calibration:
@@ -187,7 +189,7 @@ class BatchEstimator:
                     within = residual - segment_means(residual, labels)
                     mad = 1.4826 * np.median(np.abs(within), axis=0)
                     variance = np.maximum(mad**2, self._variance_floor(target))
-                scaled = np.abs(residual) / np.sqrt(variance + held)
+                scaled = np.abs(residual) / np.sqrt(variance + held[labels])
                 previous = weights
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
                 if np.abs(weights - previous).max() < 1e-6:  # reweighting converged
@@ -198,6 +200,19 @@ class BatchEstimator:
                 x, residual, _, status = self._solve(system, design, target, x)
         noise = _Noise(variance, held, weights, labels)
         return self._estimate(x, status, data, residual, noise, usable, rows)
+
+    def _held(self, recording, labels) -> np.ndarray:
+        """Variance of the friction bias held per segment (G, nq) [N²·m²].
+
+        Uniform in the band: ``friction²/3``. Where the UAV shakes (each
+        sample a segment of its own) the direction term is off (see
+        :func:`~estimator.payload_model.regression_data`): the Coulomb
+        friction is on either side then, ``coulomb²`` more.
+        """
+        friction = np.array([cal.friction for cal in self.calibrations])
+        coulomb = np.array([cal.coulomb for cal in self.calibrations])
+        shaking = segment_rows(shaking_samples(recording).astype(float), labels)
+        return friction**2 / 3 + (shaking[:, None] > 0.5) * coulomb**2
 
     def _calibration_rows(self, data) -> np.ndarray:
         """∂(residual)/∂(gain, offset) per sample: (N, nq, 2 nq)."""
@@ -217,7 +232,8 @@ class BatchEstimator:
         # IPOPT's tolerances are absolute: bring the objective to order one.
         # With this scale it is ½ (RSS − RSS at π = 0) / (RSS at π = 0): from
         # 0 (explains nothing) down to −½ (explains everything).
-        scale = 1.0 / (np.sum(weights / (variance + held) * target**2) + 1e-300)
+        scale = np.sum(weights / (variance + held[labels]) * target**2)
+        scale = 1.0 / (scale + 1e-300)
         return hess * scale, grad * scale
 
     @staticmethod
@@ -288,8 +304,8 @@ class BatchEstimator:
         fixed = np.zeros(sens.shape[2], dtype=bool)
         fixed[:4] = self._fixed
         sens[:, :, fixed] = 0.0  # known components carry no uncertainty
-        sigma = np.sqrt(noise.variance + noise.held)
-        whitened = (sens / sigma[None, :, None]).reshape(-1, sens.shape[2])
+        sigma = np.sqrt(noise.variance + noise.held[noise.labels])
+        whitened = (sens / sigma[:, :, None]).reshape(-1, sens.shape[2])
         mask_all, rank = identifiable_mask(whitened)
         if theta[0] <= 0.0:
             mask_all[1:4] = False  # no mass, no centre of mass
@@ -343,7 +359,7 @@ class _Noise:
     """The noise model a fit ended with (see :func:`gls_normal_equations`)."""
 
     variance: np.ndarray  # white noise per joint [N²·m²]
-    held: np.ndarray  # friction bias held per segment, per joint [N²·m²]
+    held: np.ndarray  # (G, nq) friction bias held per segment [N²·m²]
     weights: np.ndarray  # (N, nq) robust-loss weights
     labels: np.ndarray  # (N,) friction segments
 

@@ -69,12 +69,13 @@ class OnlineEstimator:
             each joint's last motion: a joint that came to rest moving in
             direction d reads d·coulomb above its load, and the filter
             subtracts that (d tracked from q, sample to sample, see
-            ``motion_threshold``). Its ``friction`` [N·m] is the residual
+            ``motion_threshold``; not where the UAV shakes, see
+            ``shaking_acceleration``). Its ``friction`` [N·m] is the residual
             band of a bias that stays put while the arm holds still: the
             filter considers it (see :mod:`estimator.online_step`), so the
             reported std includes what it can do to the estimate and stops
             shrinking at one pose; moving by more than
-            ``friction_decorrelation`` re-draws it. Its ``damping``
+            ``friction_decorrelation``, or a shaking UAV, re-draws it. Its ``damping``
             [N·m·s/rad] is the motor's back-EMF: ``damping·v`` is taken off
             each reading, v the sample's joint velocity (none given: zero,
             nothing taken off).

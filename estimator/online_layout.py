@@ -188,6 +188,9 @@ PARAM_BLOCKS = (
     # appended after the first landed layout (issue 3): its indices stand
     ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
     ("rest_speed", 1, "joint speed above which its kinematics are not held [rad/s]"),
+    # appended after issue 4's first layout
+    ("shaking_acceleration", 1, "base acceleration re-drawing the bias [m/s²]"),
+    ("shaking_rate", 1, "base angular velocity re-drawing the bias [rad/s]"),
 )
 
 OUTPUT = Layout("output", OUTPUT_BLOCKS)
@@ -204,7 +207,7 @@ def input_layout(nq: int) -> Layout:
 
 
 def param_layout(nq: int) -> Layout:
-    """Layout of ``params`` for an arm of nq joints (size 8·nq + 24)."""
+    """Layout of ``params`` for an arm of nq joints (size 8·nq + 26)."""
     return Layout("params", PARAM_BLOCKS, nq)
 
 

@@ -42,7 +42,11 @@ known and as an unknown part:
   ±coulomb: only the band below covers that, so the first samples of a run
   can be off by up to coulomb (gated, at worst a covariance reset, once the
   direction is known). With coulomb = 0 the term is an exact zero and the
-  motion history changes nothing.
+  motion history changes nothing. Where the UAV shakes (its IMU reads a
+  linear acceleration above ``shaking_acceleration`` or an angular velocity
+  above ``shaking_rate``) the gears re-seat at every sample and the
+  friction's side is not the last motion's: the term is off there, and
+  coulomb² joins the band's variance below.
 * b (nq) is what is left of it: while the arm holds still a reading sits
   somewhere in the residual band ±friction_j [N·m] around the direction
   term and *stays* there, a bias of prior covariance
@@ -59,7 +63,9 @@ pose its mass variance stops at that floor instead of shrinking as 1/n. A
 servo re-seats when its joint moves, its stuck value then a new draw
 independent of the old: once any ``|q_j − q_ref_j| > friction_decorrelation``,
 C ← 0 (exact for an independent draw) and q_ref ← q, so poses visited in
-turn average the friction out. With friction 0, C stays 0: a plain KF.
+turn average the friction out; a shaking sample is a draw of its own (as it
+is a segment of its own in the batch fit). With friction 0, C stays 0: a
+plain KF.
 
 Per step: bad input (event table in :mod:`estimator.online_layout`, which
 also lays out the four flat vectors) leaves the state as it was but for the
@@ -194,10 +200,16 @@ def build_step_function(arm) -> ca.Function:
     cov = cov + ca.diag(rates**2) * dt
     scale = ca.diag(ca.fmin(1.0, ca.sqrt(ca.diag(p0) / ca.diag(cov))))
     cov, cross = scale @ cov @ scale, scale @ cross
-    # -- the bias re-draws once a joint has moved; the first sample sets q_ref
+    # -- the bias re-draws once a joint has moved, and at every sample of a
+    # shaking UAV (it re-seats the gears: as the batch fit's segments); the
+    # first sample sets q_ref
     q_ref = state[st.q_ref]
     moved = ca.mmax(ca.fabs(q - q_ref) > par[lay_p.friction_decorrelation])
-    redraw = ca.fmax(1 - started, moved)
+    shaking = ca.fmax(
+        ca.norm_2(base[10:13]) > par[lay_p.shaking_acceleration],
+        ca.norm_2(base[4:7]) > par[lay_p.shaking_rate],
+    )
+    redraw = ca.fmax(ca.fmax(1 - started, moved), shaking)
     cross = ca.if_else(redraw, ca.DM.zeros(4, nq), cross)
     q_ref = ca.if_else(redraw, q, q_ref)
     n_draw = state[st.draw_samples] * (1 - redraw)
@@ -224,8 +236,9 @@ def build_step_function(arm) -> ca.Function:
     tau_cal = tau_cal + par[lay_p.offset]
     tau_arm = twin.torques(q_fit, v_fit, a_fit, base, ca.DM.zeros(10))[0]
     h = twin.regressor(q_fit, v_fit, a_fit, base)[0][:, :4]
-    y = tau_cal - motion * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
-    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0)  # B [N·m²]
+    y = tau_cal - motion * (1 - shaking) * par[lay_p.coulomb]
+    y = y - par[lay_p.damping] * v - tau_arm
+    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0 + shaking * par[lay_p.coulomb] ** 2)
     sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
     noise = bias + sigma2
     # -- change detection: z is the mass correction a fresh filter (P0) would

@@ -19,7 +19,7 @@ from dynamics.exceptions import InvalidInput
 from .online_layout import param_layout
 from .payload_model import calibration_list
 from .recording import MOTION_THRESHOLD
-from .segments import POSE_RESOLUTION, REST_SPEED
+from .segments import POSE_RESOLUTION, REST_SPEED, SHAKING
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,12 @@ class OnlineTuning:
             Speed reads up to seven steps of 0.0116 rad/s (the simulated
             paper servos at rest), which is still rest; a real move is faster,
             or travels past ``motion_threshold``, which restarts the mean too.
+        shaking_acceleration, shaking_rate: A UAV accelerating faster than
+            this [m/s²] (the IMU's linear acceleration, gravity excluded) or
+            turning faster than this [rad/s] shakes the arm enough to re-seat
+            its gears at every sample: each such sample re-draws the friction
+            bias, as each is a segment of its own in the batch fit
+            (:data:`~estimator.segments.SHAKING`).
         prior: π4 before any sample: (m [kg], m·cx, m·cy, m·cz [kg·m]).
         prior_std: Its std: 0.5 kg covers the paper's arm's 0.45 kg limit;
             0.05 kg·m a 0.45 kg load 11 cm off the tool frame.
@@ -97,6 +103,8 @@ class OnlineTuning:
     friction_decorrelation: float = POSE_RESOLUTION  # as the batch fit's poses
     motion_threshold: float = MOTION_THRESHOLD  # as Recording.last_motion
     rest_speed: float = REST_SPEED
+    shaking_acceleration: float = SHAKING[0]
+    shaking_rate: float = SHAKING[1]
     prior: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     prior_std: tuple[float, float, float, float] = (0.5, 0.05, 0.05, 0.05)
 

@@ -23,7 +23,7 @@ from dynamics.servo import ServoCalibration
 
 from .exceptions import BadShape
 from .recording import Recording
-from .segments import segment_means
+from .segments import segment_means, shaking_samples
 
 #: Pinocchio's order of the inertia entries in π, as (row, column).
 _INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
@@ -80,7 +80,8 @@ class RegressionData:
         arm_torque: τ_arm (N, nq) [N·m], the arm without payload.
         reading: The recording's torques (N, nq) [N·m], uncalibrated.
         last_motion: Sign of each joint's last motion (N, nq), as
-            :attr:`Recording.last_motion`.
+            :attr:`Recording.last_motion`, but 0 where the UAV shakes
+            (:func:`~estimator.segments.shaking_samples`).
         velocity: Joint velocities (N, nq) [rad/s], for the motor's
             back-EMF (``ServoCalibration.damping``).
     """
@@ -122,11 +123,14 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
             recording.base_motion(k),
         )
         arm_torque[k], regressor[k] = arm.torques_and_regressor(*args)
+    # a shaking UAV re-seats the gears at every sample: the friction's side
+    # is no longer the last motion's (the fits widen its band instead)
+    still = ~shaking_samples(recording)[:, None]
     return RegressionData(
         regressor,
         arm_torque,
         np.asarray(recording.tau),
-        np.asarray(recording.last_motion),
+        np.asarray(recording.last_motion) * still,
         np.zeros((n, arm.nq)) if recording.v is None else np.asarray(recording.v),
     )
 

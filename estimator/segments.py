@@ -52,21 +52,31 @@ def static_segments(
 SHAKING = (0.2, 0.05)
 
 
+def shaking_samples(recording) -> np.ndarray:
+    """Samples at which the UAV shakes the arm's gears loose (N,) bool.
+
+    Its IMU reads a linear acceleration above :data:`SHAKING` [0] [m/s²] or
+    an angular velocity above :data:`SHAKING` [1] [rad/s]. All False without
+    ``recording.base`` (hover).
+    """
+    if recording.base is None:
+        return np.zeros(len(recording), dtype=bool)
+    base = np.asarray(recording.base)
+    return (np.linalg.norm(base[:, 10:13], axis=1) > SHAKING[0]) | (
+        np.linalg.norm(base[:, 4:7], axis=1) > SHAKING[1]
+    )
+
+
 def friction_segments(recording) -> np.ndarray:
     """Segments over which a servo's friction stays put (N,) labels.
 
     The arm holding a pose on a still UAV keeps its friction: one segment
     per pose (:func:`static_segments`). A shaking UAV re-seats the gears all
     the time (the dither that lets slow up-and-down motion average friction
-    out): every such sample is a segment of its own.
+    out): every such sample (:func:`shaking_samples`) is a segment of its own.
     """
     labels = static_segments(np.asarray(recording.q))
-    if recording.base is None:
-        return labels
-    base = np.asarray(recording.base)
-    shaking = (np.linalg.norm(base[:, 10:13], axis=1) > SHAKING[0]) | (
-        np.linalg.norm(base[:, 4:7], axis=1) > SHAKING[1]
-    )
+    shaking = shaking_samples(recording)
     if not shaking.any():
         return labels
     out = labels.copy()
@@ -109,12 +119,12 @@ def segment_means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
 
 
 def gls_chi2(residual, weights, white, held, labels) -> float:
-    """``rᵀ Σ⁻¹ r`` under the model of :func:`gls_normal_equations`."""
+    """``rᵀ Σ⁻¹ r`` under the model of :func:`gls_normal_equations` (same args)."""
     r = residual * np.sqrt(weights)
     n = np.bincount(labels).astype(float)[:, None]
     mean = segment_rows(r, labels)
     within = np.sum((r - mean[labels]) ** 2 / white[None, :])
-    between = np.sum(n * mean**2 / (white[None, :] + n * held[None, :]))
+    between = np.sum(n * mean**2 / (white[None, :] + n * held))
     return float(within + between)
 
 
@@ -130,7 +140,8 @@ def gls_normal_equations(design, target, weights, white, held, labels):
 
     Args:
         design: (N, nq, p) rows. target: (N, nq). weights: (N, nq) per-sample
-            multipliers (robust loss). white, held: (nq,) [N²·m²].
+            multipliers (robust loss). white: (nq,) [N²·m²]. held: (nq,)
+            or per segment (G, nq) [N²·m²].
         labels: (N,) segment of each sample (:func:`static_segments`).
 
     Returns:
@@ -144,7 +155,7 @@ def gls_normal_equations(design, target, weights, white, held, labels):
     hess = np.einsum("kjp,j,kjl->pl", d_rows, 1.0 / white, d_rows)
     grad = np.einsum("kjp,j,kj->p", d_rows, 1.0 / white, d_values)
     n = np.bincount(labels).astype(float)[:, None]
-    seg_weight = n / (white[None, :] + n * held[None, :])  # (G, nq)
+    seg_weight = n / (white[None, :] + n * held)  # (G, nq)
     hess += np.einsum("gjp,gj,gjl->pl", seg_rows, seg_weight, seg_rows)
     grad += np.einsum("gjp,gj,gj->p", seg_rows, seg_weight, seg_values)
     return hess, grad

@@ -3,7 +3,8 @@
 A servo's load reading is its controller's duty: at speed v the motor
 delivers ``damping·v`` less than that. And at a held pose the encoder
 flickers across a tick edge while the reading jumps with it — controller
-behaviour that the batch fit must not read as load.
+behaviour that the batch fit must not read as load. A shaking UAV re-seats
+the gears at every sample, so the friction's side is not the last motion's.
 """
 
 from __future__ import annotations
@@ -12,7 +13,15 @@ import numpy as np
 import pytest
 from estimator_data import static_recording
 
-from dynamics import AX18A, MX28, ArmModel, InvalidInput, Payload, ServoCalibration
+from dynamics import (
+    AX18A,
+    MX28,
+    ArmModel,
+    BaseMotion,
+    InvalidInput,
+    Payload,
+    ServoCalibration,
+)
 from estimator import BatchEstimator, OnlineEstimator, Recording, calibrate
 from estimator.payload_model import hold_static_poses, regression_data
 
@@ -296,3 +305,61 @@ def test_a_shaking_uav_re_seats_the_gears_at_every_sample(paper_arm):
     base[3:, 12] = 2 * SHAKING[0]  # vertical acceleration from sample 3 on
     shaking = Recording(rec.t, rec.q, rec.tau, base=base)
     np.testing.assert_array_equal(friction_segments(shaking), [0, 0, 0, 1, 2, 3])
+
+
+def _shaken(arm: ArmModel, coulomb: float) -> Recording:
+    """POS(45, 45) held under a UAV shaken vertically at 2 Hz, ±5 cm.
+
+    The shaking re-seats the gears: each reading holds the Coulomb friction
+    on a side that flips with the UAV's velocity (``coulomb·s``, s = ±1: in
+    quadrature with the acceleration, as friction against a sinusoidal
+    motion is), though
+    the joints' last motion was a sag (d = −1 throughout). 6 s: 12 whole
+    periods, so s averages to 0; no sample meets the acceleration's zero.
+    """
+    t = np.arange(0, 6, 0.02)
+    w = 2 * np.pi * 2.0
+    q = np.tile(np.radians([45.0, 45.0]), (len(t), 1))
+    bases = [
+        BaseMotion(linear_acceleration=(0.0, 0.0, -0.05 * w**2 * np.sin(w * x + 0.1)))
+        for x in t
+    ]
+    torque = np.array(
+        [
+            arm.joint_torques(x, base=b, payload=PAYLOAD)
+            for x, b in zip(q, bases, strict=True)
+        ]
+    )
+    side = np.sign(np.cos(w * t + 0.1))[:, None]  # the UAV's velocity's
+    base = np.array([b.as_vector() for b in bases])
+    return Recording(
+        t, q, torque + coulomb * side, base=base, last_motion=-np.ones_like(q)
+    )
+
+
+def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
+    # The direction term (friction against the last motion) would add
+    # coulomb to every reading here, 20 mN·m: 13–19 g at this pose's levers.
+    # Off where the UAV shakes, with the Coulomb friction in the band.
+    coulomb = 0.02
+    rec = _shaken(paper_arm, coulomb)
+    cal = {
+        n: ServoCalibration(coulomb=coulomb, friction=0.002)
+        for n in paper_arm.joint_names
+    }
+    assert not regression_data(paper_arm, rec).last_motion.any()
+    fit = BatchEstimator(paper_arm, cal, com_bounds=CENTRED).fit(rec)
+    assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
+    assert abs(fit.mass - PAYLOAD.mass) < 0.003
+    tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
+    online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)
+    last = online[-1]
+    assert last.extras["n_changes"] == 0  # no false grasp or release
+    assert abs(last.mass - PAYLOAD.mass) < max(3 * last.mass_std, 0.003)
+    # the same filter blind to the shaking keeps the direction term and one
+    # draw: 8 g (9σ) high here, and it fires dozens of false changes
+    blind = OnlineEstimator(
+        paper_arm, cal, shaking_acceleration=1e9, shaking_rate=1e9, **tuning
+    ).run(rec)[-1]
+    assert blind.mass - PAYLOAD.mass > 5 * blind.mass_std
+    assert blind.extras["n_changes"] > 10

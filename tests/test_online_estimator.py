@@ -920,9 +920,10 @@ def test_motion_threshold(paper_arm):
         np.testing.assert_array_equal(q_last, moved)
     with pytest.raises(InvalidInput):  # (d)
         OnlineEstimator(paper_arm, motion_threshold=0.0)
-    for bad in (0.0, -0.1, float("nan")):
-        with pytest.raises(InvalidInput, match="rest_speed"):
-            OnlineEstimator(paper_arm, rest_speed=bad)
+    for field in ("rest_speed", "shaking_acceleration", "shaking_rate"):
+        for bad in (0.0, -0.1, float("nan")):
+            with pytest.raises(InvalidInput, match=field):
+                OnlineEstimator(paper_arm, **{field: bad})
 
 
 def test_layouts_grow_with_the_joints():
@@ -930,7 +931,7 @@ def test_layouts_grow_with_the_joints():
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 18 * nq + 36 and param_layout(nq).size == 8 * nq + 24
+        assert st.size == 18 * nq + 36 and param_layout(nq).size == 8 * nq + 26
         # params appended since the first landed layout (which ended with
         # prior_std, 7·nq + 23 entries): its indices stand
         par = param_layout(nq)
@@ -941,6 +942,8 @@ def test_layouts_grow_with_the_joints():
             range(7 * nq + 23, 8 * nq + 23)
         )
         assert index[par.rest_speed] == 8 * nq + 23
+        assert index[par.shaking_acceleration] == 8 * nq + 24
+        assert index[par.shaking_rate] == 8 * nq + 25
         assert st.cross_covariance == slice(36, 36 + 4 * nq)
         assert (st.t_last, st.valid, st.draw_samples) == (22, 31, 35)
         # the direction term's blocks, then the held kinematics were
