@@ -6,7 +6,8 @@ register units (0–1023, signed), limited by the torque limit. The motor turns
 that duty into torque, less back-EMF at speed; the gears add Coulomb friction
 with stiction (:mod:`cosim.friction`). The bus reads the encoder (quantised
 ticks) and Present Load — the controller's duty, quantised to 1/1024, with
-the direction bit — at the read rate, after a latency, with noise.
+the direction bit — at the read rate, at a random phase of the control loop
+(the bus's timing jitter), after a latency, with noise.
 
 Sign convention (an assumption that makes the paper's Listing 1 consistent):
 Present Load reports the direction of the *external* load, opposite to the
@@ -69,12 +70,14 @@ class ServoModel:
         load_noise: Std of the Present Load reading [register units].
         latency: Age of a reading when it reaches the bus [s].
         read_jitter: When, after its nominal time, a read samples the servo
-            [s]: uniform in [0, read_jitter], independently per read
-            (assumed 4 ms: the USB-serial adapter's 1 ms latency timer and
-            the host's scheduling). The bus runs on the host's clock, not the
-            servo's control loop, so a read meets the controller at a random
-            phase of its loop; reads locked to the loop would see a limit
-            cycle at the loop's rate at one phase only.
+            [s]: uniform in [0, read_jitter), independently per read, below
+            the read period (assumed 4 ms: the USB-serial adapter's 1 ms
+            latency timer and the host's scheduling). The bus runs on the
+            host's clock, not the servo's control loop, so a read meets the
+            controller at a random phase of its loop; reads locked to the
+            loop would see a limit cycle at the loop's rate at one phase
+            only. A jitter under one simulation step changes nothing; 0
+            locks the reads to the loop.
     """
 
     spec: ServoSpec

@@ -55,14 +55,18 @@ def simulate(
     ``com`` (N, 3) [m, tool frame], ``tau`` (N, nq) [N·m] the torque the
     servos really apply to the joints (motor less gear friction), ``q`` (N,
     nq) [rad] the true joint angles, ``stuck`` (N, nq) 1 where friction
-    holds a joint at rest, and ``stage`` (N,) the stage index.
+    holds a joint at rest, and ``stage`` (N,) the stage index. Each read
+    samples each servo at its own moment, up to its ``read_jitter`` after the
+    time stamp ``t`` (registers also ``latency`` older): truth ``tau``, ``q``
+    and ``stuck`` are each joint's at that moment, ``base``, ``mass``,
+    ``com`` and ``stage`` those at ``t``.
 
     Args:
         scenario: What happens (:mod:`cosim.scenarios`).
         arm: The arm; default the paper's.
         servo: One :class:`ServoModel` per joint; default the paper's MX-28
             and AX-18A.
-        seed: Seed of the sensor noise.
+        seed: Seed of the sensor noise and of the reads' timing.
         step: Simulation step [s].
 
     The plant's rotor inertia is the servos' ``rotor_inertia``: ``arm`` is
@@ -112,7 +116,8 @@ def simulate(
             float(jitter.max()),
             f"must be below the read period {1.0 / scenario.rate} s",
         )
-    # (t, ticks, duty, speed) of the last steps, for the readings' latency
+    # (t, ticks, duty, speed, truth τ, q, stuck, base) of the last steps, for
+    # the readings' jitter and latency
     history: deque = deque(
         maxlen=int(np.ceil((latency.max() + jitter.max()) / step)) + 2
     )

@@ -42,7 +42,11 @@ class BatchEstimator:
     bias that a servo holds over a whole static pose (``friction²/3``, a
     uniform bounded bias, shared by the segment's samples, see
     :func:`~estimator.segments.friction_segments`): the fit minimises
-    ``rᵀ Σ⁻¹ r`` for that covariance. Because r is linear in π, this is
+    ``rᵀ Σ⁻¹ r`` for that covariance. Where the UAV shakes
+    (:func:`~estimator.segments.shaking_samples`, at the fixed thresholds
+    :data:`~estimator.segments.SHAKING`, the online estimator's defaults)
+    each sample is a segment of its own, the direction term is off and the
+    held variance is ``friction²/3 + coulomb²``. Because r is linear in π, this is
     aggregated into a 10×10 quadratic form first: the NLP has 4 variables
     (plus 2 per joint with ``fit_calibration``) whatever the number of
     samples. The Huber loss is handled by iteratively reweighting it.
@@ -180,7 +184,7 @@ class BatchEstimator:
             x, residual, _, status = min(fits, key=lambda fit: fit[2])
             starts = [x]
             if self.noise_std is None:
-                variance = self._white_variance(residual, target, labels)
+                variance = self._white_variance(residual, target, labels, held)
         if self.loss == "huber":
             for _ in range(10):
                 if self.noise_std is None:
@@ -241,20 +245,21 @@ class BatchEstimator:
         # noise-free data: keep the weights finite
         return np.full(target.shape[1], 1e-12 * (1.0 + np.mean(target**2)))
 
-    def _white_variance(self, residual, target, labels) -> np.ndarray:
+    def _white_variance(self, residual, target, labels, held) -> np.ndarray:
         """Per-joint white-noise variance [N²·m²] from residuals within poses.
 
         Friction moves a whole pose's residuals together; what scatters them
         around their pose's mean is the noise. With a single sample per pose
-        (a moving arm) there is no "within", and all of it counts as noise.
+        (a moving arm, a shaking UAV) there is no "within": the residuals'
+        mean square less the held bias's variance counts as noise.
         """
         counts = np.bincount(labels)
         if counts.max() > 1:
             within = residual - segment_means(residual, labels)
             dof = max(len(residual) - len(counts), 1)
             variance = np.sum(within**2, axis=0) / dof
-        else:
-            variance = np.mean(residual**2, axis=0)
+        else:  # the held bias is then in every residual: take it out
+            variance = np.mean(residual**2 - held[labels], axis=0)
         return np.maximum(variance, self._variance_floor(target))
 
     def _initial_guesses(self, data, reading_cal) -> list[np.ndarray]:

@@ -148,8 +148,9 @@ def calibrate(
     mean servo reading are compared, and ``τ_model ≈ direction·gain·reading
     + offset − coulomb·d`` is fitted over the segments, d the sign of the
     joint's last motion (lifted into a pose a servo reads high by its gear
-    friction, sagged into it low); ``coulomb`` is fitted where segments were
-    reached both ways. Means, not samples: a servo's
+    friction, sagged into it low; 0 at samples where the UAV shakes, as in
+    the estimators, so a segment's d is its mean); ``coulomb`` is fitted
+    where segments were reached both ways. Means, not samples: a servo's
     reading jitters (an AX-18A's compliance controller hunts around its goal)
     and regressing on noisy readings would shrink the gain. What is left per
     segment is the friction held at that pose: the band is the 99th

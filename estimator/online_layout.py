@@ -189,8 +189,8 @@ PARAM_BLOCKS = (
     ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
     ("rest_speed", 1, "joint speed above which its kinematics are not held [rad/s]"),
     # appended after issue 4's first layout
-    ("shaking_acceleration", 1, "base acceleration re-drawing the bias [m/s²]"),
-    ("shaking_rate", 1, "base angular velocity re-drawing the bias [rad/s]"),
+    ("shaking_acceleration", 1, "base acceleration that shakes the gears [m/s²]"),
+    ("shaking_rate", 1, "base angular velocity that shakes the gears [rad/s]"),
 )
 
 OUTPUT = Layout("output", OUTPUT_BLOCKS)

@@ -11,8 +11,9 @@ Measurement, per sample::
 
     y = τ_cal − d·coulomb − damping·v − τ_arm(q̄, v̄, ā, base) = H π4 + b + ε
 
-with ``τ_cal = direction·gain·reading + offset`` per joint (the reading is
-the controller's duty; ``damping·v`` is what back-EMF takes from the motor's
+(d·coulomb off where the UAV shakes, below) with ``τ_cal =
+direction·gain·reading + offset`` per joint (the reading is the
+controller's duty; ``damping·v`` is what back-EMF takes from the motor's
 torque at speed v), (q̄, v̄, ā) each joint's kinematics averaged since it
 last moved, this sample included (turning faster than ``rest_speed`` or a
 re-draw of the friction bias, below, restarts all three; travel past
@@ -75,7 +76,8 @@ q_last and each joint's held kinematics; predict ``P += Q·dt`` (each
 variance capped at the prior's by a congruence D P D, C ← D C, which keeps
 the joint covariance of (π4, b) PSD, so the never-observed offset along the
 joint axes stays bounded); re-draw
-the bias if the arm moved (the first sample sets q_ref);
+the bias if the arm moved or the UAV shakes (the first sample sets q_ref; a
+shaking sample also leaves the next sample a fresh draw);
 innovation ν, S as above (a reading inside the band is no outlier),
 ``NIS = νᵀ S⁻¹ ν``, test ratio NIS/gate. A two-sided CUSUM runs on z, the
 mass correction that a filter reset to P0 would draw from this sample alone,
@@ -299,11 +301,14 @@ def build_step_function(arm) -> ca.Function:
     )
     new = ca.SX(state)
     new[st.pi], new[st.covariance] = x, ca.reshape(cov.T, 16, 1)
-    new[st.cross_covariance] = ca.reshape(cross.T, 4 * nq, 1)
-    new[st.q_ref], new[st.draw_samples] = q_ref, n_draw + accepted
+    # a shaking sample's draw is its own: whatever follows it (shaking or
+    # still) starts a new one, its held kinematics too
+    still = 1 - shaking
+    new[st.cross_covariance] = ca.reshape(cross.T, 4 * nq, 1) * still
+    new[st.q_ref], new[st.draw_samples] = q_ref, (n_draw + accepted) * still
     new[st.draw_torque] = y_bar
     new[st.draw_regressor] = ca.reshape(h_bar.T, 4 * nq, 1)
-    new[st.rest_kinematics], new[st.rest_samples] = kin_fit, n_rest + 1
+    new[st.rest_kinematics], new[st.rest_samples] = kin_fit, (n_rest + 1) * still
     new[st.cusum_up], new[st.cusum_down] = up * (1 - change), down * (1 - change)
     new[st.t_last], new[st.started] = safe[lay_in.t], 1.0
     new[st.n_accepted] = state[st.n_accepted] + accepted

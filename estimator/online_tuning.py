@@ -79,9 +79,10 @@ class OnlineTuning:
         shaking_acceleration, shaking_rate: A UAV accelerating faster than
             this [m/s²] (the IMU's linear acceleration, gravity excluded) or
             turning faster than this [rad/s] shakes the arm enough to re-seat
-            its gears at every sample: each such sample re-draws the friction
-            bias, as each is a segment of its own in the batch fit
-            (:data:`~estimator.segments.SHAKING`).
+            its gears at every sample: each such sample is a friction draw
+            of its own (and the sample after it a new one), without the
+            direction term and with coulomb² in the band, as in the batch
+            fit, which uses these defaults (:data:`~estimator.segments.SHAKING`).
         prior: π4 before any sample: (m [kg], m·cx, m·cy, m·cz [kg·m]).
         prior_std: Its std: 0.5 kg covers the paper's arm's 0.45 kg limit;
             0.05 kg·m a 0.45 kg load 11 cm off the tool frame.

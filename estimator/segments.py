@@ -73,15 +73,19 @@ def friction_segments(recording) -> np.ndarray:
     The arm holding a pose on a still UAV keeps its friction: one segment
     per pose (:func:`static_segments`). A shaking UAV re-seats the gears all
     the time (the dither that lets slow up-and-down motion average friction
-    out): every such sample (:func:`shaking_samples`) is a segment of its own.
+    out): every such sample (:func:`shaking_samples`) is a segment of its own,
+    and the still samples after it start a new one.
     """
-    labels = static_segments(np.asarray(recording.q))
     shaking = shaking_samples(recording)
     if not shaking.any():
-        return labels
+        return static_segments(np.asarray(recording.q))
+    # still samples after shaking start a segment: the gears re-seated
+    labels = static_segments(np.asarray(recording.q), np.cumsum(shaking))
     out = labels.copy()
     out[shaking] = labels.max() + 1 + np.arange(int(shaking.sum()))
-    return np.unique(out, return_inverse=True)[1].reshape(-1)
+    # numbered in order of appearance, as static_segments numbers them
+    _, first, inverse = np.unique(out, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[inverse.reshape(-1)]
 
 
 def pose_groups(q: np.ndarray) -> np.ndarray:

@@ -300,66 +300,127 @@ def test_rest_windows_end_at_travel_and_at_a_fast_sample():
 def test_a_shaking_uav_re_seats_the_gears_at_every_sample(paper_arm):
     from estimator.segments import SHAKING, friction_segments
 
-    rec = static_recording(paper_arm, [(45, 45)], PAYLOAD, samples_per_pose=6)
-    base = np.tile(rec.base_vectors()[0], (6, 1))
-    base[3:, 12] = 2 * SHAKING[0]  # vertical acceleration from sample 3 on
+    rec = static_recording(paper_arm, [(45, 45)], PAYLOAD, samples_per_pose=8)
+    base = np.tile(rec.base_vectors()[0], (8, 1))
+    base[3:5, 12] = 2 * SHAKING[0]  # vertical acceleration at samples 3, 4
     shaking = Recording(rec.t, rec.q, rec.tau, base=base)
-    np.testing.assert_array_equal(friction_segments(shaking), [0, 0, 0, 1, 2, 3])
+    # each shaking sample its own segment; the still ones after start another
+    np.testing.assert_array_equal(friction_segments(shaking), [0, 0, 0, 1, 2, 3, 3, 3])
 
 
 def _shaken(arm: ArmModel, coulomb: float) -> Recording:
-    """POS(45, 45) held under a UAV shaken vertically at 2 Hz, ±5 cm.
+    """A sag into POS(45, 45), held under a UAV shaken vertically at 2 Hz, ±5 cm.
 
-    The shaking re-seats the gears: each reading holds the Coulomb friction
-    on a side that flips with the UAV's velocity (``coulomb·s``, s = ±1: in
-    quadrature with the acceleration, as friction against a sinusoidal
-    motion is), though
-    the joints' last motion was a sag (d = −1 throughout). 6 s: 12 whole
-    periods, so s averages to 0; no sample meets the acceleration's zero.
+    0.5 s in hover from POS(47, 47) (half-cosine), sliding with its Coulomb
+    friction against the sag (a reading low by coulomb); then 6 s of
+    shaking, which re-seats the gears: each reading holds the Coulomb
+    friction on a side that flips with the UAV's velocity (``coulomb·s``,
+    s = ±1: in quadrature with the acceleration, as friction against a
+    sinusoidal motion is), though the joints' last motion was the sag
+    (d = −1). 12 whole periods, so s averages to 0; no shaking sample comes
+    near the acceleration's zero (|a| ≥ 0.5 m/s²). Noise-free.
     """
+    w_sag, amp = np.pi / 0.5, np.radians(2.0)
+    t_sag = np.arange(0, 0.5, 0.02)
+    q_sag = np.radians(45.0) + amp * (1 + np.cos(w_sag * t_sag)) / 2
+    v_sag = -amp * w_sag * np.sin(w_sag * t_sag) / 2
+    a_sag = -amp * w_sag**2 * np.cos(w_sag * t_sag) / 2
     t = np.arange(0, 6, 0.02)
-    w = 2 * np.pi * 2.0
-    q = np.tile(np.radians([45.0, 45.0]), (len(t), 1))
-    bases = [
-        BaseMotion(linear_acceleration=(0.0, 0.0, -0.05 * w**2 * np.sin(w * x + 0.1)))
-        for x in t
-    ]
+    w, phase = 2 * np.pi * 2.0, 0.02 * np.pi
+    accel = -0.05 * w**2 * np.sin(w * t + phase)
+    bases = [BaseMotion()] * len(t_sag)
+    bases += [BaseMotion(linear_acceleration=(0.0, 0.0, z)) for z in accel]
+    q = np.concatenate(
+        [np.tile(q_sag[:, None], 2), np.full((len(t), 2), np.radians(45.0))]
+    )
+    v = np.concatenate([np.tile(v_sag[:, None], 2), np.zeros((len(t), 2))])
+    a = np.concatenate([np.tile(a_sag[:, None], 2), np.zeros((len(t), 2))])
     torque = np.array(
         [
-            arm.joint_torques(x, base=b, payload=PAYLOAD)
-            for x, b in zip(q, bases, strict=True)
+            arm.joint_torques(*x, base=b, payload=PAYLOAD)
+            for *x, b in zip(q, v, a, bases, strict=True)
         ]
     )
-    side = np.sign(np.cos(w * t + 0.1))[:, None]  # the UAV's velocity's
+    side = np.r_[-np.ones(len(t_sag)), np.sign(np.cos(w * t + phase))][:, None]
     base = np.array([b.as_vector() for b in bases])
-    return Recording(
-        t, q, torque + coulomb * side, base=base, last_motion=-np.ones_like(q)
-    )
+    times = np.r_[t_sag, 0.5 + t]
+    return Recording(times, q, torque + coulomb * side, v=v, a=a, base=base)
 
 
 def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
-    # The direction term (friction against the last motion) would add
-    # coulomb to every reading here, 20 mN·m: 13–19 g at this pose's levers.
-    # Off where the UAV shakes, with the Coulomb friction in the band.
+    # The direction term (friction against the last motion, the sag) would
+    # add coulomb to every shaking reading here, 20 mN·m: 13–19 g at this
+    # pose's levers. Off where the UAV shakes, with the Coulomb friction in
+    # the band instead.
     coulomb = 0.02
     rec = _shaken(paper_arm, coulomb)
+    shaking = np.flatnonzero(rec.t >= 0.5)
+    assert (rec.last_motion[shaking] == -1).all()  # the sag was seen
+    assert not regression_data(paper_arm, rec).last_motion[shaking].any()
     cal = {
-        n: ServoCalibration(coulomb=coulomb, friction=0.002)
+        n: ServoCalibration(coulomb=coulomb, friction=0.01)
         for n in paper_arm.joint_names
     }
-    assert not regression_data(paper_arm, rec).last_motion.any()
-    fit = BatchEstimator(paper_arm, cal, com_bounds=CENTRED).fit(rec)
-    assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
-    assert abs(fit.mass - PAYLOAD.mass) < 0.003
+    for noise in (None, 0.002):
+        fit = BatchEstimator(paper_arm, cal, noise_std=noise, com_bounds=CENTRED).fit(
+            rec
+        )
+        assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
+        assert abs(fit.mass - PAYLOAD.mass) < 0.003
+    # given the noise, the residuals (±coulomb) are what the band says: with
+    # coulomb² left out of it, χ²/dof would be ~75
+    assert fit.extras["chi2_per_dof"] < 2
     tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)
+    # no false grasp or release while it shakes (during the sag the
+    # direction is not known before 6 mrad of travel: a change there)
+    assert not any(e.events for e in online[shaking[0] :])
     last = online[-1]
-    assert last.extras["n_changes"] == 0  # no false grasp or release
     assert abs(last.mass - PAYLOAD.mass) < max(3 * last.mass_std, 0.003)
-    # the same filter blind to the shaking keeps the direction term and one
-    # draw: 8 g (9σ) high here, and it fires dozens of false changes
+    # the same filter blind to the shaking (one draw, the direction term on,
+    # a band without coulomb) is far off and fires false changes
     blind = OnlineEstimator(
         paper_arm, cal, shaking_acceleration=1e9, shaking_rate=1e9, **tuning
-    ).run(rec)[-1]
-    assert blind.mass - PAYLOAD.mass > 5 * blind.mass_std
-    assert blind.extras["n_changes"] > 10
+    ).run(rec)
+    assert abs(blind[-1].mass - PAYLOAD.mass) > 5 * blind[-1].mass_std
+    assert sum("change" in e.events for e in blind[shaking[0] :]) > 10
+
+
+def test_still_samples_after_shaking_are_a_new_friction_draw(paper_arm):
+    # Bursts of shaking (10 samples) between stills (10 samples): each burst
+    # re-seats the gears, so each still spell holds a new friction draw.
+    # Read as the previous draw, the first still sample would look like a
+    # load change.
+    rng = np.random.default_rng(5)
+    n, burst = 300, 10
+    t = np.arange(n) * 0.02
+    shaking = (np.arange(n) // burst) % 2 == 1
+    w = 2 * np.pi * 2.0
+    accel = np.where(shaking, -0.05 * w**2 * np.sin(w * t + 0.3), 0.0)
+    bases = [BaseMotion(linear_acceleration=(0.0, 0.0, z)) for z in accel]
+    q = np.tile(np.radians([45.0, 45.0]), (n, 1))
+    torque = np.array(
+        [
+            paper_arm.joint_torques(x, base=b, payload=PAYLOAD)
+            for x, b in zip(q, bases, strict=True)
+        ]
+    )
+    coulomb, band = 0.02, 0.01
+    spell = np.cumsum(shaking)  # a new value after each shaking sample
+    draws = rng.uniform(-band, band, size=(spell.max() + 1, 2))
+    side = np.sign(np.cos(w * t + 0.3))[:, None]
+    friction = np.where(shaking[:, None], coulomb * side, draws[spell])
+    reading = torque + friction + rng.normal(scale=0.002, size=torque.shape)
+    base = np.array([b.as_vector() for b in bases])
+    rec = Recording(t, q, reading, base=base)
+    cal = {
+        name: ServoCalibration(coulomb=coulomb, friction=band)
+        for name in paper_arm.joint_names
+    }
+    tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
+    online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)
+    assert not any("change" in e.events for e in online)
+    last = online[-1]
+    assert abs(last.mass - PAYLOAD.mass) < 3 * last.mass_std
+    fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
+    assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std

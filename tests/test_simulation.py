@@ -211,7 +211,7 @@ def test_reads_meet_the_control_loop_at_random_phases(paper_arm):
         load = rec.raw["load_register"][rec.t >= 2.0, 1]
         # the levels are 32 units apart, the noise a unit
         upper.append(np.mean(load > load.min() + 16))
-    assert upper[0] in (0.0, 1.0)  # locked: one level
+    assert upper[0] == 0.0  # locked: one level (the reads' minimum is in it)
     assert 0.2 < upper[1] < 0.8  # random phases: both, each in a good share
 
 
@@ -221,3 +221,14 @@ def test_read_jitter_must_stay_within_a_read_period(paper_arm):
     with pytest.raises(ScenarioError) as err:
         simulate(scenario, paper_arm, servos)
     assert err.value.field == "servo.read_jitter"
+
+
+def test_each_reads_truth_is_from_the_step_it_sampled(paper_arm, held):
+    # with jitter (the default) each joint is sampled at its own step; the
+    # truth beside a reading is that step's: the encoder reads its true angle
+    _, rec, _ = held
+    assert rec.raw["position_ticks"].shape == rec.truth["q"].shape
+    for j, spec in enumerate((MX28, AX18A)):
+        np.testing.assert_array_equal(
+            rec.raw["position_ticks"][:, j], spec.rad_to_ticks(rec.truth["q"][:, j])
+        )
