@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from dynamics import ArmModel
 from dynamics.servo import ServoCalibration
 
+from .batch_noise import Noise, held_variance, variance_floor, white_variance
 from .exceptions import NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
@@ -29,8 +29,6 @@ from .segments import (
     gls_normal_equations,
     rest_windows,
     segment_means,
-    segment_rows,
-    shaking_samples,
 )
 
 
@@ -158,7 +156,7 @@ class BatchEstimator:
             windows = rest_windows(used.q, used.v, labels)
             data = hold_static_poses(data, windows)
         cals = self.calibrations
-        held = self._held(used, labels)
+        held = held_variance(self.calibrations, used, labels)
         reading_cal = data.calibrated(cals)
         rows = None
         if self.fit_calibration:
@@ -184,7 +182,7 @@ class BatchEstimator:
             x, residual, _, status = min(fits, key=lambda fit: fit[2])
             starts = [x]
             if self.noise_std is None:
-                variance = self._white_variance(residual, target, labels, held)
+                variance = white_variance(residual, target, labels, held)
         if self.loss == "huber":
             for _ in range(10):
                 if self.noise_std is None:
@@ -192,7 +190,7 @@ class BatchEstimator:
                     # scale (the median absolute deviation) instead
                     within = residual - segment_means(residual, labels)
                     mad = 1.4826 * np.median(np.abs(within), axis=0)
-                    variance = np.maximum(mad**2, self._variance_floor(target))
+                    variance = np.maximum(mad**2, variance_floor(target))
                 scaled = np.abs(residual) / np.sqrt(variance + held[labels])
                 previous = weights
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
@@ -202,21 +200,8 @@ class BatchEstimator:
                     design, target, weights, variance, held, labels
                 )
                 x, residual, _, status = self._solve(system, design, target, x)
-        noise = _Noise(variance, held, weights, labels)
+        noise = Noise(variance, held, weights, labels)
         return self._estimate(x, status, data, residual, noise, usable, rows)
-
-    def _held(self, recording, labels) -> np.ndarray:
-        """Variance of the friction bias held per segment (G, nq) [N²·m²].
-
-        Uniform in the band: ``friction²/3``. Where the UAV shakes (each
-        sample a segment of its own) the direction term is off (see
-        :func:`~estimator.payload_model.regression_data`): the Coulomb
-        friction is on either side then, ``coulomb²`` more.
-        """
-        friction = np.array([cal.friction for cal in self.calibrations])
-        coulomb = np.array([cal.coulomb for cal in self.calibrations])
-        shaking = segment_rows(shaking_samples(recording).astype(float), labels)
-        return friction**2 / 3 + (shaking[:, None] > 0.5) * coulomb**2
 
     def _calibration_rows(self, data) -> np.ndarray:
         """∂(residual)/∂(gain, offset) per sample: (N, nq, 2 nq)."""
@@ -239,28 +224,6 @@ class BatchEstimator:
         scale = np.sum(weights / (variance + held[labels]) * target**2)
         scale = 1.0 / (scale + 1e-300)
         return hess * scale, grad * scale
-
-    @staticmethod
-    def _variance_floor(target) -> np.ndarray:
-        # noise-free data: keep the weights finite
-        return np.full(target.shape[1], 1e-12 * (1.0 + np.mean(target**2)))
-
-    def _white_variance(self, residual, target, labels, held) -> np.ndarray:
-        """Per-joint white-noise variance [N²·m²] from residuals within poses.
-
-        Friction moves a whole pose's residuals together; what scatters them
-        around their pose's mean is the noise. With a single sample per pose
-        (a moving arm, a shaking UAV) there is no "within": the residuals'
-        mean square less the held bias's variance counts as noise.
-        """
-        counts = np.bincount(labels)
-        if counts.max() > 1:
-            within = residual - segment_means(residual, labels)
-            dof = max(len(residual) - len(counts), 1)
-            variance = np.sum(within**2, axis=0) / dof
-        else:  # the held bias is then in every residual: take it out
-            variance = np.mean(residual**2 - held[labels], axis=0)
-        return np.maximum(variance, self._variance_floor(target))
 
     def _initial_guesses(self, data, reading_cal) -> list[np.ndarray]:
         """Starts for the fit: the linear least-squares π, and c at the box centre.
@@ -357,16 +320,3 @@ class BatchEstimator:
             n_rejected=int((~usable).sum()),
             extras=extras,
         )
-
-
-@dataclass(frozen=True)
-class _Noise:
-    """The noise model a fit ended with (see :func:`gls_normal_equations`)."""
-
-    variance: np.ndarray  # white noise per joint [N²·m²]
-    held: np.ndarray  # (G, nq) friction bias held per segment [N²·m²]
-    weights: np.ndarray  # (N, nq) robust-loss weights
-    labels: np.ndarray  # (N,) friction segments
-
-    def gls_terms(self):
-        return self.weights, self.variance, self.held, self.labels
