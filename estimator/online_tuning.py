@@ -16,9 +16,9 @@ import numpy as np
 
 from dynamics.exceptions import InvalidInput
 
+from .motion import MOTION_THRESHOLD
 from .online_layout import param_layout
 from .payload_model import calibration_list
-from .recording import MOTION_THRESHOLD
 from .segments import POSE_RESOLUTION, REST_SPEED, SHAKING
 
 

@@ -13,35 +13,8 @@ from dynamics.base_motion import QUATERNION_NORM_TOLERANCE
 from dynamics.servo import LOAD_LIMIT, ServoSpec
 
 from .exceptions import BadSample, BadShape
+from .motion import motion_direction
 from .servo_readings import decode_readings
-
-#: How far a joint must move from where its last motion was seen to count as
-#: a new motion [rad]: more than one AX-18A tick (0.005 rad) and about four
-#: MX-28 ticks (3.9 of 1.5 mrad), so an encoder flickering by a tick at rest
-#: is no motion (as in the online estimator's ``motion_threshold``).
-MOTION_THRESHOLD = 0.006
-
-
-def _motion_direction(q: np.ndarray) -> np.ndarray:
-    """Sign of each joint's last motion up to each sample (N, nq): −1, 0, +1.
-
-    0 until a joint has moved. A motion is a travel of more than
-    :data:`MOTION_THRESHOLD` from where the last one was seen (a Schmitt
-    trigger). The gear friction of a joint that came to rest keeps acting
-    against this last motion (``ServoCalibration.load_torque``).
-    """
-    motion = np.zeros_like(q)
-    if not len(q):
-        return motion
-    ref, d = q[0].copy(), np.zeros(q.shape[1])
-    for k in range(len(q)):
-        step = q[k] - ref
-        moved = np.abs(step) > MOTION_THRESHOLD
-        d = np.where(moved, np.sign(step), d)
-        ref = np.where(moved, q[k], ref)
-        motion[k] = d
-    return motion
-
 
 #: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.
 BASE_COLUMNS = 13
@@ -145,7 +118,7 @@ class Recording:
             raise BadShape("saturated", sat.shape, f"({n}, {nq})")
         set_(self, "saturated", sat)
         if self.last_motion is None:
-            motion = _motion_direction(q)
+            motion = motion_direction(q)
         else:
             motion = np.array(self.last_motion, dtype=float)
             if motion.shape != (n, nq) or not np.isin(motion, (-1.0, 0.0, 1.0)).all():

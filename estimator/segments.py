@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .recording import MOTION_THRESHOLD
+from .motion import MOTION_THRESHOLD
 
 #: Joint speed [rad/s] above which a joint is moving, not at rest: an AX-18A
 #: hunting around its goal buzzes across a tick edge and its Present Speed
@@ -169,7 +169,7 @@ def rest_windows(q: np.ndarray, v: np.ndarray | None, labels: np.ndarray) -> np.
     """Sub-segments of ``labels`` over which the arm is at rest (N,) labels.
 
     A window ends where any joint has travelled more than
-    :data:`~estimator.recording.MOTION_THRESHOLD` from where it began (more
+    :data:`~estimator.motion.MOTION_THRESHOLD` from where it began (more
     than one tick's flicker) or where a joint turns faster than
     :data:`REST_SPEED` (a new window starts there, as the online filter's
     held mean restarts), and with every segment of ``labels``. Within a

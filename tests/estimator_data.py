@@ -6,7 +6,7 @@ import numpy as np
 
 from dynamics import ArmModel, Payload
 from estimator import Recording
-from estimator.recording import MOTION_THRESHOLD
+from estimator.motion import MOTION_THRESHOLD
 
 
 def static_recording(
