@@ -3,20 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
 
 import numpy as np
 
 from dynamics import ArmModel
 from dynamics.servo import ServoCalibration
 
-from .batch_noise import (
-    Noise,
-    correlation_factor,
-    held_variance,
-    variance_floor,
-    white_variance,
-)
+from .batch_noise import Noise, held_variance, variance_floor, white_variance
 from .exceptions import NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
@@ -36,7 +29,6 @@ from .segments import (
     gls_normal_equations,
     rest_windows,
     segment_means,
-    shaking_samples,
 )
 
 
@@ -52,12 +44,7 @@ class BatchEstimator:
     (:func:`~estimator.segments.shaking_samples`, at the fixed thresholds
     :data:`~estimator.segments.SHAKING`, the online estimator's defaults)
     each sample is a segment of its own, the direction term is off and the
-    held variance is ``friction²/3 + coulomb²``; as the friction flips with
-    the shaking, those samples' residuals are correlated in time, and their
-    information counts as that of fewer independent samples (by the
-    correlation factor of their mass score,
-    :func:`~estimator.batch_noise.correlation_factor`, in
-    ``extras["shaking_correlation"]``). Because r is linear in π, this is
+    held variance is ``friction²/3 + coulomb²``. Because r is linear in π, this is
     aggregated into a 10×10 quadratic form first: the NLP has 4 variables
     (plus 2 per joint with ``fit_calibration``) whatever the number of
     samples. The Huber loss is handled by iteratively reweighting it.
@@ -213,7 +200,7 @@ class BatchEstimator:
                     design, target, weights, variance, held, labels
                 )
                 x, residual, _, status = self._solve(system, design, target, x)
-        noise = Noise(variance, held, weights, labels, shaking_samples(used))
+        noise = Noise(variance, held, weights, labels)
         return self._estimate(x, status, data, residual, noise, usable, rows)
 
     def _calibration_rows(self, data) -> np.ndarray:
@@ -287,13 +274,6 @@ class BatchEstimator:
         sens[:, :, fixed] = 0.0  # known components carry no uncertainty
         sigma = np.sqrt(noise.variance + noise.held[noise.labels])
         whitened = (sens / sigma[:, :, None]).reshape(-1, sens.shape[2])
-        if noise.shaking.sum() > 1:
-            # the mass's score at the shaking samples, in time order: its
-            # autocorrelation is how correlated their residuals are
-            score = np.sum(noise.weights * sens[:, :, 0] * residual / sigma**2, axis=1)[
-                noise.shaking
-            ]
-            noise = replace(noise, correlation=correlation_factor(score))
         mask_all, rank = identifiable_mask(whitened)
         if theta[0] <= 0.0:
             mask_all[1:4] = False  # no mass, no centre of mass
@@ -302,7 +282,7 @@ class BatchEstimator:
         # pose included; marginal, not conditional: the pseudo-inverse over
         # every column the data touch, read off where they determine a value
         info, _ = gls_normal_equations(
-            sens, np.zeros(sens.shape[:2]), *noise.information_terms()
+            sens, np.zeros(sens.shape[:2]), *noise.gls_terms()
         )
         cov, cond = marginal_covariance(info)
         # a fit worse than its noise model says (χ²/dof > 1: a calibration
@@ -322,7 +302,6 @@ class BatchEstimator:
             "rank": rank,
             "noise_std": np.sqrt(noise.variance),
             "at_bounds": np.flatnonzero(pinned),
-            "shaking_correlation": noise.correlation,
         }
         if self.fit_calibration:
             extras["gain"] = x[4 : 4 + nq]

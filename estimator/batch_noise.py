@@ -62,32 +62,6 @@ def white_variance(residual, target, labels, held) -> np.ndarray:
     return np.maximum(variance, variance_floor(target))
 
 
-def correlation_factor(series) -> float:
-    """How much an autocorrelated series' mean varies more than a white one's.
-
-    The integrated autocorrelation time of ``series`` (N,), ``1 + 2 Σ ρ(k)``,
-    by Geyer's initial positive sequence (sums of adjacent pairs of
-    autocorrelations, stopped at the first that is not positive), at least
-    1. 1 for white noise; a series that holds its sign over runs of r samples
-    is about r.
-    """
-    x = np.asarray(series, dtype=float)
-    n = len(x)
-    x = x - x.mean()
-    power = float(x @ x)
-    if n < 4 or power <= 0.0:
-        return 1.0
-    spectrum = np.fft.rfft(x, 2 * n)
-    rho = np.fft.irfft(spectrum * spectrum.conj(), 2 * n)[:n] / power
-    tau = -1.0
-    for m in range(n // 2):
-        pair = rho[2 * m] + rho[2 * m + 1]
-        if pair <= 0.0:
-            break
-        tau += 2.0 * pair
-    return max(tau, 1.0)
-
-
 @dataclass(frozen=True)
 class Noise:
     """The noise model a fit ended with (see
@@ -97,25 +71,7 @@ class Noise:
     held: np.ndarray  # (G, nq) friction bias held per segment [N²·m²]
     weights: np.ndarray  # (N, nq) robust-loss weights
     labels: np.ndarray  # (N,) friction segments
-    #: (N,) where the UAV shakes, and the correlation factor of those
-    #: samples' residuals (see :meth:`information_terms`)
-    shaking: np.ndarray | None = None
-    correlation: float = 1.0
 
     def gls_terms(self):
         """The noise arguments of :func:`~estimator.segments.gls_normal_equations`."""
         return self.weights, self.variance, self.held, self.labels
-
-    def information_terms(self):
-        """:meth:`gls_terms` for the covariance: shaking samples count less.
-
-        Each shaking sample is a friction draw of its own, but the friction
-        flips with the shaking, so their residuals hold their sign over part
-        of a period: their information is that of ``correlation`` times fewer
-        independent samples.
-        """
-        if self.shaking is None or self.correlation == 1.0:
-            return self.gls_terms()
-        weights = self.weights.copy()
-        weights[self.shaking] /= self.correlation
-        return weights, self.variance, self.held, self.labels

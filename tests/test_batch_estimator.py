@@ -286,22 +286,3 @@ def test_fit_calibration_with_a_free_centre_of_mass_is_not_trusted(arm):
     )
     assert len(est.extras["at_bounds"]) > 0
     assert not est.valid
-
-
-def test_correlation_factor_is_the_integrated_autocorrelation_time():
-    from estimator.batch_noise import correlation_factor
-
-    rng = np.random.default_rng(3)
-    n = 50_000
-    # Geyer's estimate τ̂ spreads by about τ·√(2·lags/n): 0.01 for white
-    # noise here, 0.3–0.4 for the two below; the tolerances are ~5 of those
-    assert correlation_factor(rng.normal(size=n)) == pytest.approx(1.0, abs=0.05)
-    # a sign held over runs of 10 samples: 1 + 2 Σ (1 − k/10) = 10
-    runs = np.repeat(rng.choice([-1.0, 1.0], size=n // 10), 10)
-    assert correlation_factor(runs) == pytest.approx(10.0, rel=0.15)
-    # AR(1) with coefficient a: (1 + a)/(1 − a) = 9 for a = 0.8
-    ar = np.zeros(n)
-    for k in range(1, n):
-        ar[k] = 0.8 * ar[k - 1] + rng.normal()
-    assert correlation_factor(ar) == pytest.approx(9.0, rel=0.2)
-    assert correlation_factor([1.0, 1.0, 1.0]) == 1.0  # too short, or constant

@@ -367,9 +367,6 @@ def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
         )
         assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
         assert abs(fit.mass - PAYLOAD.mass) < 0.003
-        # the friction holds its side for a quarter period (12 samples): the
-        # shaking samples' residuals are far from white
-        assert fit.extras["shaking_correlation"] > 2
     # given the noise, the residuals (±coulomb) are what the band says: with
     # coulomb² left out of it, χ²/dof would be ~75
     assert fit.extras["chi2_per_dof"] < 2
