@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .segments import segment_means, segment_rows, shaking_samples
+from .segments import friction_side, segment_means, segment_rows
 
 
 def held_variance(calibrations, recording, labels) -> np.ndarray:
@@ -31,8 +31,10 @@ def held_variance(calibrations, recording, labels) -> np.ndarray:
     """
     friction = np.array([cal.friction for cal in calibrations])
     coulomb = np.array([cal.coulomb for cal in calibrations])
-    shaking = segment_rows(shaking_samples(recording).astype(float), labels)
-    return friction**2 / 3 + (shaking[:, None] > 0.5) * coulomb**2
+    _, unknown = friction_side(recording)
+    # a side unknown only at shaking samples, each a segment of its own
+    unknown = segment_rows(unknown.astype(float), labels) > 0.5
+    return friction**2 / 3 + unknown * coulomb**2
 
 
 def variance_floor(target) -> np.ndarray:

@@ -148,8 +148,10 @@ def calibrate(
     mean servo reading are compared, and ``τ_model ≈ direction·gain·reading
     + offset − coulomb·d`` is fitted over the segments, d the sign of the
     joint's last motion (lifted into a pose a servo reads high by its gear
-    friction, sagged into it low; 0 at samples where the UAV shakes, as in
-    the estimators, so a segment's d is its mean); ``coulomb`` is fitted
+    friction, sagged into it low; as in the estimators, the velocity's sign
+    where a joint slides and 0 where the UAV shakes,
+    :func:`~estimator.segments.friction_side`, so a segment's d is its
+    mean); ``coulomb`` is fitted
     where segments were reached both ways. Means, not samples: a servo's
     reading jitters (an AX-18A's compliance controller hunts around its goal)
     and regressing on noisy readings would shrink the gain. What is left per

@@ -69,16 +69,16 @@ class OnlineEstimator:
             each joint's last motion: a joint that came to rest moving in
             direction d reads d·coulomb above its load, and the filter
             subtracts that (d tracked from q, sample to sample, see
-            ``motion_threshold``; not where the UAV shakes, see
-            ``shaking_acceleration``). Its ``friction`` [N·m] is the residual
-            band of a bias that stays put while the arm holds still: the
-            filter considers it (see :mod:`estimator.online_step`), so the
-            reported std includes what it can do to the estimate and stops
-            shrinking at one pose; moving by more than
-            ``friction_decorrelation``, or a shaking UAV, re-draws it. Its ``damping``
-            [N·m·s/rad] is the motor's back-EMF: ``damping·v`` is taken off
-            each reading, v the sample's joint velocity (none given: zero,
-            nothing taken off).
+            ``motion_threshold``; a sliding joint's velocity's sign instead,
+            and none where the UAV shakes, see ``shaking_acceleration``).
+            Its ``friction`` [N·m] is the residual band of a bias that stays
+            put while the arm holds still: the filter considers it (see
+            :mod:`estimator.online_step`), so the reported std includes what
+            it can do to the estimate and stops shrinking at one pose;
+            moving by more than ``friction_decorrelation``, or a shaking UAV,
+            re-draws it. Its ``damping`` [N·m·s/rad] is the motor's
+            back-EMF: ``damping·v`` is taken off each reading, v the
+            sample's joint velocity (none given: zero, nothing taken off).
         noise_std: White torque noise σ per joint, scalar or (nq,) [N·m],
             > 0 (not the friction band: that is ``calibration``'s).
         saturation: (nq,) limit of a reading [N·m]; a reading with

@@ -11,7 +11,7 @@ Measurement, per sample::
 
     y = τ_cal − d·coulomb − damping·v − τ_arm(q̄, v̄, ā, base) = H π4 + b + ε
 
-(d·coulomb off where the UAV shakes, below) with ``τ_cal =
+(d the friction's side, below) with ``τ_cal =
 direction·gain·reading + offset`` per joint (the reading is the
 controller's duty; ``damping·v`` is what back-EMF takes from the motor's
 torque at speed v), (q̄, v̄, ā) each joint's kinematics averaged since it
@@ -43,11 +43,14 @@ known and as an unknown part:
   ±coulomb: only the band below covers that, so the first samples of a run
   can be off by up to coulomb (gated, at worst a covariance reset, once the
   direction is known). With coulomb = 0 the term is an exact zero and the
-  motion history changes nothing. Where the UAV shakes (its IMU reads a
-  linear acceleration above ``shaking_acceleration`` or an angular velocity
-  above ``shaking_rate``) the gears re-seat at every sample and the
-  friction's side is not the last motion's: the term is off there, and
-  coulomb² joins the band's variance below.
+  motion history changes nothing. A joint turning faster than
+  ``rest_speed`` slides: its friction opposes its velocity, and d is the
+  sign of v instead. Where the UAV shakes (its IMU reads a linear
+  acceleration above ``shaking_acceleration`` or an angular velocity above
+  ``shaking_rate``) the gears re-seat at every sample and the friction's
+  side is not the last motion's: for a joint that does not slide the term is
+  off there, and coulomb² joins the band's variance below
+  (:func:`estimator.segments.friction_side`, the batch fit's rule).
 * b (nq) is what is left of it: while the arm holds still a reading sits
   somewhere in the residual band ±friction_j [N·m] around the direction
   term and *stays* there, a bias of prior covariance
@@ -238,9 +241,13 @@ def build_step_function(arm) -> ca.Function:
     tau_cal = tau_cal + par[lay_p.offset]
     tau_arm = twin.torques(q_fit, v_fit, a_fit, base, ca.DM.zeros(10))[0]
     h = twin.regressor(q_fit, v_fit, a_fit, base)[0][:, :4]
-    y = tau_cal - motion * (1 - shaking) * par[lay_p.coulomb]
-    y = y - par[lay_p.damping] * v - tau_arm
-    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0 + shaking * par[lay_p.coulomb] ** 2)
+    # the friction's side: against a sliding joint's velocity, else its last
+    # motion's, unknown (0, coulomb² in the band) where the UAV shakes
+    sliding = ca.fabs(v) > par[lay_p.rest_speed]
+    unknown = shaking * (1 - sliding)
+    side = ca.if_else(sliding, ca.sign(v), motion * (1 - unknown))
+    y = tau_cal - side * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
+    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0 + unknown * par[lay_p.coulomb] ** 2)
     sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
     noise = bias + sigma2
     # -- change detection: z is the mass correction a fresh filter (P0) would

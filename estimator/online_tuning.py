@@ -71,7 +71,8 @@ class OnlineTuning:
             creep is seen once it has gone that far.
         rest_speed: A joint turning faster than this [rad/s] is moving: its
             kinematics enter per sample, not held at their mean since it last
-            moved (:mod:`estimator.online_step`). 0.1 rad/s: an AX-18A
+            moved, and its friction opposes its velocity
+            (:mod:`estimator.online_step`). 0.1 rad/s: an AX-18A
             hunting around its goal buzzes across a tick edge and its Present
             Speed reads up to seven steps of 0.0116 rad/s (the simulated
             paper servos at rest), which is still rest; a real move is faster,
@@ -80,9 +81,10 @@ class OnlineTuning:
             this [m/s²] (the IMU's linear acceleration, gravity excluded) or
             turning faster than this [rad/s] shakes the arm enough to re-seat
             its gears at every sample: each such sample is a friction draw
-            of its own (and the sample after it a new one), without the
-            direction term and with coulomb² in the band, as in the batch
-            fit, which uses these defaults (:data:`~estimator.segments.SHAKING`).
+            of its own (and the sample after it a new one), and a joint that
+            does not slide has no direction term and coulomb² in the band,
+            as in the batch fit, which uses these defaults
+            (:data:`~estimator.segments.SHAKING`).
         prior: π4 before any sample: (m [kg], m·cx, m·cy, m·cz [kg·m]).
         prior_std: Its std: 0.5 kg covers the paper's arm's 0.45 kg limit;
             0.05 kg·m a 0.45 kg load 11 cm off the tool frame.

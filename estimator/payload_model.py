@@ -23,7 +23,7 @@ from dynamics.servo import ServoCalibration
 
 from .exceptions import BadShape
 from .recording import Recording
-from .segments import segment_means, shaking_samples
+from .segments import friction_side, segment_means
 
 #: Pinocchio's order of the inertia entries in π, as (row, column).
 _INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
@@ -80,8 +80,9 @@ class RegressionData:
         arm_torque: τ_arm (N, nq) [N·m], the arm without payload.
         reading: The recording's torques (N, nq) [N·m], uncalibrated.
         last_motion: Sign of each joint's last motion (N, nq), as
-            :attr:`Recording.last_motion`, but 0 where the UAV shakes
-            (:func:`~estimator.segments.shaking_samples`).
+            :attr:`Recording.last_motion`, but the velocity's sign where a
+            joint slides and 0 where the UAV shakes the side away
+            (:func:`~estimator.segments.friction_side`).
         velocity: Joint velocities (N, nq) [rad/s], for the motor's
             back-EMF (``ServoCalibration.damping``).
     """
@@ -123,14 +124,14 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
             recording.base_motion(k),
         )
         arm_torque[k], regressor[k] = arm.torques_and_regressor(*args)
-    # a shaking UAV re-seats the gears at every sample: the friction's side
-    # is no longer the last motion's (the fits widen its band instead)
-    still = ~shaking_samples(recording)[:, None]
+    # the side the friction acts on: against a sliding joint's velocity, or
+    # its last motion; unknown (0) where a shaking UAV re-seated the gears
+    side, _ = friction_side(recording)
     return RegressionData(
         regressor,
         arm_torque,
         np.asarray(recording.tau),
-        np.asarray(recording.last_motion) * still,
+        side,
         np.zeros((n, arm.nq)) if recording.v is None else np.asarray(recording.v),
     )
 

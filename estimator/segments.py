@@ -67,6 +67,28 @@ def shaking_samples(recording) -> np.ndarray:
     )
 
 
+def friction_side(recording) -> tuple[np.ndarray, np.ndarray]:
+    """The side each joint's Coulomb friction acts on, per sample.
+
+    Returns ``(d, unknown)``, both (N, nq): the sign d of the motion the
+    friction opposes (the direction term's, −1, 0, +1) and where its side is
+    not known. A joint turning faster than :data:`REST_SPEED` slides: d is
+    the sign of its velocity. One at rest keeps the friction of its last
+    motion (``recording.last_motion``), but not where the UAV shakes
+    (:func:`shaking_samples`): that re-seats the gears, and the side is
+    unknown (d = 0).
+    """
+    d = np.asarray(recording.last_motion, dtype=float)
+    shaking = shaking_samples(recording)[:, None]
+    sliding = np.zeros(d.shape, dtype=bool)
+    if recording.v is not None:
+        v = np.asarray(recording.v, dtype=float)
+        sliding = np.abs(v) > REST_SPEED
+        d = np.where(sliding, np.sign(v), d)
+    unknown = shaking & ~sliding
+    return np.where(unknown, 0.0, d), unknown
+
+
 def friction_segments(recording) -> np.ndarray:
     """Segments over which a servo's friction stays put (N,) labels.
 

@@ -424,3 +424,51 @@ def test_still_samples_after_shaking_are_a_new_friction_draw(paper_arm):
     assert abs(last.mass - PAYLOAD.mass) < 3 * last.mass_std
     fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
     assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
+
+
+def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
+    # Both joints swing ±0.05 rad at 2 Hz under a UAV shaken vertically at
+    # 2 Hz, their velocity in phase with its acceleration (they slide down
+    # as the load peaks): kinetic friction against the velocity, so it
+    # correlates with the load. Its side is the velocity's (|v| > rest
+    # speed), not unknown: treated as unknown, it would read as mass.
+    from estimator.segments import REST_SPEED, friction_side, shaking_samples
+
+    t = np.arange(0, 6, 0.02)
+    w = 2 * np.pi * 2.0
+    swing = 0.05
+    q = np.radians([45.0, 45.0]) - swing * np.cos(w * t)[:, None]
+    v = np.tile((swing * w * np.sin(w * t))[:, None], 2)
+    a = np.tile((swing * w**2 * np.cos(w * t))[:, None], 2)
+    accel = -0.05 * w**2 * np.sin(w * t)
+    bases = [BaseMotion(linear_acceleration=(0.0, 0.0, z)) for z in accel]
+    torque = np.array(
+        [
+            paper_arm.joint_torques(*x, base=b, payload=PAYLOAD)
+            for *x, b in zip(q, v, a, bases, strict=True)
+        ]
+    )
+    coulomb = 0.02
+    reading = torque + coulomb * np.sign(v)  # the motor works against it
+    base = np.array([b.as_vector() for b in bases])
+    rec = Recording(t, q, reading, v=v, a=a, base=base)
+    side, unknown = friction_side(rec)
+    sliding = np.abs(v) > REST_SPEED
+    np.testing.assert_array_equal(side[sliding], np.sign(v[sliding]))
+    shaking = shaking_samples(rec)[:, None]
+    np.testing.assert_array_equal(unknown, shaking & ~sliding)
+    cal = {
+        n: ServoCalibration(coulomb=coulomb, friction=0.002)
+        for n in paper_arm.joint_names
+    }
+    fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
+    tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
+    online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)[-1]
+    for estimate in (fit, online):
+        assert abs(estimate.mass - PAYLOAD.mass) < max(3 * estimate.mass_std, 0.002)
+    # the same data with the side taken as unknown everywhere (no speeds):
+    # the friction, correlated with the load, is read as mass
+    blind = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(
+        Recording(t, q, reading, base=base)
+    )
+    assert abs(blind.mass - PAYLOAD.mass) > 3 * blind.mass_std
