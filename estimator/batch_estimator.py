@@ -43,11 +43,13 @@ class BatchEstimator:
     ``rᵀ Σ⁻¹ r`` for that covariance. Where the UAV shakes
     (:func:`~estimator.segments.shaking_samples`, at the fixed thresholds
     :data:`~estimator.segments.SHAKING`, the online estimator's defaults)
-    each sample is a segment of its own; the friction's side is the
-    velocity's for a joint that slides, else unknown: the direction term is
-    off and the held variance is ``friction²/3 + coulomb²``
-    (:func:`~estimator.segments.friction_side`). Because r is linear in π, this is
-    aggregated into a 10×10 quadratic form first: the NLP has 4 variables
+    each sample is a segment of its own. The direction term's sign is the
+    friction's side (:func:`~estimator.segments.friction_side`): a sliding
+    joint's velocity's (|v| above :data:`~estimator.segments.REST_SPEED`),
+    else its last motion's, but unknown under a shaking UAV, where the term
+    is off and the held variance is ``friction²/3 + coulomb²``. Because r
+    is linear in π, this is aggregated into a 10×10 quadratic form first:
+    the NLP has 4 variables
     (plus 2 per joint with ``fit_calibration``) whatever the number of
     samples. The Huber loss is handled by iteratively reweighting it.
 

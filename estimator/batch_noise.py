@@ -20,9 +20,10 @@ def held_variance(calibrations, recording, labels) -> np.ndarray:
     """Variance of the friction bias held per segment (G, nq) [N²·m²].
 
     Uniform in each joint's band: ``friction²/3``. Where the UAV shakes
-    (each sample a segment of its own) the direction term is off (see
-    :func:`~estimator.payload_model.regression_data`): the Coulomb friction
-    is on either side then, ``coulomb²`` more.
+    (each sample a segment of its own) and a joint does not slide, the
+    friction's side is unknown and the direction term off
+    (:func:`~estimator.segments.friction_side`): the Coulomb friction is on
+    either side then, ``coulomb²`` more.
 
     Args:
         calibrations: One :class:`~dynamics.servo.ServoCalibration` per joint.

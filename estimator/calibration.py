@@ -103,7 +103,8 @@ def _back_emf(arm: ArmModel, servos) -> np.ndarray:
 def _fit_joint(reading: np.ndarray, model: np.ndarray, motion=None) -> ServoCalibration:
     """Fit ``model ≈ slope·reading + offset − coulomb·motion`` over segments.
 
-    ``motion`` is each segment's mean last-motion sign; the Coulomb term is
+    ``motion`` is each segment's mean friction side (the direction term's
+    sign, :func:`~estimator.segments.friction_side`); the Coulomb term is
     kept where the segments were reached both ways and the data show it: a
     positive coefficient beyond twice its standard error (else it is 0 and
     the hysteresis stays in the band).
@@ -149,7 +150,7 @@ def calibrate(
     + offset − coulomb·d`` is fitted over the segments, d the sign of the
     joint's last motion (lifted into a pose a servo reads high by its gear
     friction, sagged into it low; as in the estimators, the velocity's sign
-    where a joint slides and 0 where the UAV shakes,
+    where a joint slides and 0 where the UAV shakes and it does not,
     :func:`~estimator.segments.friction_side`, so a segment's d is its
     mean); ``coulomb`` is fitted
     where segments were reached both ways. Means, not samples: a servo's

@@ -187,7 +187,7 @@ PARAM_BLOCKS = (
     ("prior_std", 4, "std of the prior, also the reset covariance's [kg, kg·m ×3]"),
     # appended after the first landed layout (issue 3): its indices stand
     ("damping", "nq", "motor back-EMF: torque lost per joint speed [N·m·s/rad]"),
-    ("rest_speed", 1, "joint speed above which its kinematics are not held [rad/s]"),
+    ("rest_speed", 1, "joint speed above which it slides, kinematics unheld [rad/s]"),
     # appended after issue 4's first layout
     ("shaking_acceleration", 1, "base acceleration that shakes the gears [m/s²]"),
     ("shaking_rate", 1, "base angular velocity that shakes the gears [rad/s]"),

@@ -39,7 +39,8 @@ known and as an unknown part:
   (a Schmitt trigger: an encoder flickering by one tick is no motion; the
   first sample only sets q_last). The updated d enters this sample's
   y, so a joint moving reads its kinetic friction too. Before a joint's
-  first motion (d = 0) nothing is subtracted, though its reading holds
+  first motion (d = 0) nothing is subtracted (unless it slides, below),
+  though its reading holds
   ±coulomb: only the band below covers that, so the first samples of a run
   can be off by up to coulomb (gated, at worst a covariance reset, once the
   direction is known). With coulomb = 0 the term is an exact zero and the
@@ -241,11 +242,10 @@ def build_step_function(arm) -> ca.Function:
     tau_cal = tau_cal + par[lay_p.offset]
     tau_arm = twin.torques(q_fit, v_fit, a_fit, base, ca.DM.zeros(10))[0]
     h = twin.regressor(q_fit, v_fit, a_fit, base)[0][:, :4]
-    # the friction's side: against a sliding joint's velocity, else its last
-    # motion's, unknown (0, coulomb² in the band) where the UAV shakes
-    sliding = ca.fabs(v) > par[lay_p.rest_speed]
-    unknown = shaking * (1 - sliding)
-    side = ca.if_else(sliding, ca.sign(v), motion * (1 - unknown))
+    # the friction's side: against a turning (sliding) joint's velocity, else
+    # its last motion's, unknown (0, coulomb² in the band) where the UAV shakes
+    unknown = shaking * (1 - turning)
+    side = ca.if_else(turning, ca.sign(v), motion * (1 - unknown))
     y = tau_cal - side * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
     bias = ca.diag(par[lay_p.friction] ** 2 / 3.0 + unknown * par[lay_p.coulomb] ** 2)
     sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]

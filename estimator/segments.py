@@ -14,10 +14,11 @@ import numpy as np
 
 from .motion import MOTION_THRESHOLD
 
-#: Joint speed [rad/s] above which a joint is moving, not at rest: an AX-18A
-#: hunting around its goal buzzes across a tick edge and its Present Speed
-#: reads up to seven steps of 0.0116 rad/s (the simulated paper servos at
-#: rest), which is still rest.
+#: Joint speed [rad/s] above which a joint is moving (sliding), not at rest:
+#: an AX-18A hunting around its goal buzzes across a tick edge and its
+#: Present Speed reads up to six or seven steps of 0.0116 rad/s, which is
+#: still rest (the simulated paper servos at rest: ten steps in 0.2 % of the
+#: samples at POS(0, 90), which then count as a move; an MX-28 one step).
 REST_SPEED = 0.1
 
 #: How far the joints may move and still be at one pose [rad]: a few

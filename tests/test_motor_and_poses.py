@@ -449,7 +449,12 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
         ]
     )
     coulomb = 0.02
-    reading = torque + coulomb * np.sign(v)  # the motor works against it
+    # the motor works against it; at the turning points (v = 0 there, to
+    # rounding) the friction still holds against the motion just before
+    side = np.sign(v)
+    turning = np.abs(v) < 1e-9
+    side[turning] = np.sign(np.roll(v, 1, axis=0))[turning]
+    reading = torque + coulomb * side
     base = np.array([b.as_vector() for b in bases])
     rec = Recording(t, q, reading, v=v, a=a, base=base)
     side, unknown = friction_side(rec)
@@ -464,11 +469,14 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
     fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
     tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)[-1]
+    # noise-free and exactly modelled: both are exact to well under 0.1 g
+    # (the batch fit to round-off, the online filter to its random walk)
     for estimate in (fit, online):
-        assert abs(estimate.mass - PAYLOAD.mass) < max(3 * estimate.mass_std, 0.002)
-    # the same data with the side taken as unknown everywhere (no speeds):
-    # the friction, correlated with the load, is read as mass
+        assert abs(estimate.mass - PAYLOAD.mass) < 1e-4
+    # the same data without the speeds (the accelerations kept): no joint
+    # slides, the side is unknown under the shaking, and the friction,
+    # correlated with the load, is read as mass
     blind = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(
-        Recording(t, q, reading, base=base)
+        Recording(t, q, reading, a=a, base=base)
     )
     assert abs(blind.mass - PAYLOAD.mass) > 3 * blind.mass_std
