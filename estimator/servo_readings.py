@@ -1,4 +1,4 @@
-"""Raw Dynamixel readings to SI, sample by sample: :func:`decode_readings`.
+"""Raw Dynamixel readings to SI, per sample: :func:`decode_readings`.
 
 Each register column goes through :mod:`dynamics.servo` at once (sample by
 sample only when it holds a bad value); a value the register cannot hold, a
@@ -49,7 +49,7 @@ def decode_readings(
     speeds: np.ndarray | None,
     on_bad: str,
 ) -> DecodedReadings:
-    """Decode every sample; raise on the first bad one or drop and list them.
+    """Decode the readings; raise on the first bad sample or drop and list them.
 
     Args:
         t: Times (N,) [s]. servos: One spec per joint. ticks: Present
@@ -64,34 +64,37 @@ def decode_readings(
     bad = np.zeros(n, dtype=bool)
     dropped = []
 
-    def column(convert, values, name):
-        """Convert a column at once; only if that fails, sample by sample."""
+    def column(convert, name, *columns):
+        """``convert(*columns)`` for all samples at once; only if that fails,
+        sample by sample (the samples already bad left out)."""
         try:
-            return convert(values)
+            return convert(*columns)
         except DynamicsError:
-            out = np.full(len(values), np.nan)
+            out = np.full(n, np.nan)
             for k in np.flatnonzero(~bad):
                 try:
-                    out[k] = convert(values[k])
+                    out[k] = convert(*(c[k] for c in columns))
                 except DynamicsError as exc:
                     dropped.append((int(k), name, str(exc)))
                     bad[k] = True
             return out
 
     for j, servo in enumerate(servos):
-        q[:, j] = column(servo.ticks_to_rad, ticks[:, j], f"position_ticks[{j}]")
+        q[:, j] = column(servo.ticks_to_rad, f"position_ticks[{j}]", ticks[:, j])
         to_fraction = (
             servo.ros_load_to_fraction
             if field_name == "load"
             else servo.load_register_to_fraction
         )
-        fraction[:, j] = column(to_fraction, loads[:, j], f"{field_name}[{j}]")
+        load_name = f"{field_name}[{j}]"
+        fraction[:, j] = column(to_fraction, load_name, loads[:, j])
         if speeds is not None:
             speed[:, j] = column(
-                servo.speed_register_to_rad_s, speeds[:, j], f"speed_register[{j}]"
+                servo.speed_register_to_rad_s, f"speed_register[{j}]", speeds[:, j]
             )
-        ok = ~bad
-        tau[ok, j] = servo.fraction_to_torque(fraction[ok, j], volts[ok])
+        # the supply is per sample too: a bad one drops its sample, named by
+        # the load it scales
+        tau[:, j] = column(servo.fraction_to_torque, load_name, fraction[:, j], volts)
     for k in np.flatnonzero(~np.isfinite(t)):
         dropped.append((int(k), "t", "NaN or inf"))
         bad[k] = True

@@ -63,6 +63,24 @@ def test_from_raw_bad_reading_raises_or_drops_with_a_report(where, value, field)
     assert (index, name) == (2, field) and reason
 
 
+def test_from_raw_bad_supply_at_one_sample_is_that_samples():
+    # the voltage scales each load to a torque: one out of the servos'
+    # range (or NaN) makes only its own sample bad, named by the load
+    t, ticks, load = _raw()
+    for bad in (20.0, np.nan):
+        volts = np.full(len(t), 12.0)
+        volts[2] = bad
+        with pytest.raises(BadSample) as err:
+            Recording.from_raw(t, SERVOS, ticks, load=load, voltage=volts)
+        assert (err.value.index, err.value.field) == (2, "load[0]")
+        rec = Recording.from_raw(
+            t, SERVOS, ticks, load=load, voltage=volts, on_bad="drop"
+        )
+        np.testing.assert_array_equal(rec.t, t[[0, 1, 3, 4]])
+        ((index, name, _),) = rec.raw["dropped"]
+        assert (index, name) == (2, "load[0]")
+
+
 def test_from_raw_register_above_2047_is_reported():
     t, ticks, _ = _raw(2)
     with pytest.raises(BadSample, match="2048"):
