@@ -160,7 +160,7 @@ class BatchEstimator:
             windows = rest_windows(used.q, used.v, labels)
             data = hold_static_poses(data, windows)
         cals = self.calibrations
-        held = held_variance(self.calibrations, used, labels)
+        held = held_variance(self.calibrations, data.side_unknown, labels)
         reading_cal = data.calibrated(cals)
         rows = None
         if self.fit_calibration:
@@ -170,7 +170,7 @@ class BatchEstimator:
             rows = self._calibration_rows(data)
             design = np.concatenate([data.regressor, rows], axis=2)
             coulomb = np.array([cal.coulomb for cal in cals])
-            target = -data.last_motion * coulomb - data.arm_torque
+            target = -data.friction_side * coulomb - data.arm_torque
         else:
             design, target = data.regressor, reading_cal - data.arm_torque
 

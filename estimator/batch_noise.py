@@ -13,28 +13,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .segments import friction_side, segment_means, segment_rows
+from .segments import segment_means, segment_rows
 
 
-def held_variance(calibrations, recording, labels) -> np.ndarray:
+def held_variance(calibrations, unknown, labels) -> np.ndarray:
     """Variance of the friction bias held per segment (G, nq) [N²·m²].
 
-    Uniform in each joint's band: ``friction²/3``. Where the UAV shakes
-    (each sample a segment of its own) and a joint does not slide, the
-    friction's side is unknown and the direction term off
-    (:func:`~estimator.segments.friction_side`): the Coulomb friction is on
-    either side then, ``coulomb²`` more.
+    Uniform in each joint's band: ``friction²/3``. Where the friction's side
+    is unknown (a joint that does not slide under a shaking UAV, each such
+    sample a segment of its own, :func:`~estimator.segments.friction_side`)
+    the direction term is off: the Coulomb friction is on either side then,
+    ``coulomb²`` more.
 
     Args:
         calibrations: One :class:`~dynamics.servo.ServoCalibration` per joint.
-        recording: The samples the labels label.
+        unknown: (N, nq) where the side is unknown
+            (:attr:`~estimator.payload_model.RegressionData.side_unknown`).
         labels: (N,) friction segments (:func:`~estimator.segments.friction_segments`).
     """
     friction = np.array([cal.friction for cal in calibrations])
     coulomb = np.array([cal.coulomb for cal in calibrations])
-    _, unknown = friction_side(recording)
-    # a side unknown only at shaking samples, each a segment of its own
-    unknown = segment_rows(unknown.astype(float), labels) > 0.5
+    unknown = segment_rows(np.asarray(unknown, dtype=float), labels) > 0.5
     return friction**2 / 3 + unknown * coulomb**2
 
 

@@ -192,7 +192,7 @@ def calibrate(
         pis = point_mass_parameters(np.column_stack([mass, com]).T).T  # (N, 10)
         models.append(data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis))
         readings.append(data.reading)
-        motions.append(data.last_motion)
+        motions.append(data.friction_side)
         speeds.append(data.velocity)
         poses.append(usable.q)
         masses.append(mass)

@@ -79,10 +79,11 @@ class RegressionData:
         regressor: Y_k (N, nq, 10) [see ``ArmModel.payload_regressor``].
         arm_torque: τ_arm (N, nq) [N·m], the arm without payload.
         reading: The recording's torques (N, nq) [N·m], uncalibrated.
-        last_motion: Sign of each joint's last motion (N, nq), as
-            :attr:`Recording.last_motion`, but the velocity's sign where a
-            joint slides and 0 where the UAV shakes the side away
+        friction_side: The side each joint's Coulomb friction acts on
+            (N, nq), −1, 0, +1: the direction term's sign
             (:func:`~estimator.segments.friction_side`).
+        side_unknown: (N, nq) where that side is unknown (a joint that does
+            not slide under a shaking UAV): the fits widen its band there.
         velocity: Joint velocities (N, nq) [rad/s], for the motor's
             back-EMF (``ServoCalibration.damping``).
     """
@@ -90,7 +91,8 @@ class RegressionData:
     regressor: np.ndarray
     arm_torque: np.ndarray
     reading: np.ndarray
-    last_motion: np.ndarray
+    friction_side: np.ndarray
+    side_unknown: np.ndarray
     velocity: np.ndarray
 
     def calibrated(self, calibrations: list[ServoCalibration]) -> np.ndarray:
@@ -98,7 +100,7 @@ class RegressionData:
         return np.column_stack(
             [
                 cal.load_torque(
-                    self.reading[:, j], self.last_motion[:, j], self.velocity[:, j]
+                    self.reading[:, j], self.friction_side[:, j], self.velocity[:, j]
                 )
                 for j, cal in enumerate(calibrations)
             ]
@@ -126,12 +128,13 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
         arm_torque[k], regressor[k] = arm.torques_and_regressor(*args)
     # the side the friction acts on: against a sliding joint's velocity, or
     # its last motion; unknown (0) where a shaking UAV re-seated the gears
-    side, _ = friction_side(recording)
+    side, unknown = friction_side(recording)
     return RegressionData(
         regressor,
         arm_torque,
         np.asarray(recording.tau),
         side,
+        unknown,
         np.zeros((n, arm.nq)) if recording.v is None else np.asarray(recording.v),
     )
 

@@ -9,6 +9,8 @@ the gears at every sample, so the friction's side is not the last motion's.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from estimator_data import static_recording
@@ -148,13 +150,7 @@ def test_hold_static_poses_averages_only_held_segments(paper_arm):
     data = regression_data(paper_arm, rec)
     labels = np.array([0] * 5 + [1, 2, 3, 4, 5])  # the second pose: one-sample
     jitter = np.linspace(-1, 1, 10)[:, None, None] * 1e-3
-    noisy = type(data)(
-        data.regressor + jitter,
-        data.arm_torque,
-        data.reading,
-        data.last_motion,
-        data.velocity,
-    )
+    noisy = dataclasses.replace(data, regressor=data.regressor + jitter)
     held = hold_static_poses(noisy, labels)
     np.testing.assert_allclose(
         held.regressor[:5], np.broadcast_to(noisy.regressor[:5].mean(0), (5, 2, 10))
@@ -356,7 +352,7 @@ def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
     rec = _shaken(paper_arm, coulomb)
     shaking = np.flatnonzero(rec.t >= 0.5)
     assert (rec.last_motion[shaking] == -1).all()  # the sag was seen
-    assert not regression_data(paper_arm, rec).last_motion[shaking].any()
+    assert not regression_data(paper_arm, rec).friction_side[shaking].any()
     cal = {
         n: ServoCalibration(coulomb=coulomb, friction=0.01)
         for n in paper_arm.joint_names
