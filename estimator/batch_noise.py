@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .segments import segment_means, segment_rows
+from .segments import segment_rows, within_variance
 
 
 def held_variance(calibrations, unknown, labels) -> np.ndarray:
@@ -56,9 +56,7 @@ def white_variance(residual, target, labels, held) -> np.ndarray:
     """
     counts = np.bincount(labels)
     if counts.max() > 1:
-        within = residual - segment_means(residual, labels)
-        dof = max(len(residual) - len(counts), 1)
-        variance = np.sum(within**2, axis=0) / dof
+        variance = within_variance(residual, labels)
     else:  # the held bias is then in every residual: take it out
         variance = np.mean(residual**2 - held[labels], axis=0)
     return np.maximum(variance, variance_floor(target))

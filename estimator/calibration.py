@@ -20,7 +20,7 @@ from dynamics.servo import (
 from .exceptions import NotEnoughData
 from .payload_model import point_mass_parameters, regression_data
 from .recording import Recording
-from .segments import pose_groups, segment_rows, static_segments
+from .segments import pose_groups, segment_rows, static_segments, within_variance
 
 #: Quantile of |residual| taken as the friction band's half-width: the band
 #: should hold nearly every static reading, but one outlier must not set it.
@@ -236,10 +236,9 @@ def calibrate(
             replace(cal, damping=cal.gain * be)
             for cal, be in zip(fitted, back_emf, strict=True)
         ]
-    jitter = effective - seg_reading[labels]
     gains = np.array([cal.gain for cal in fitted])
-    dof = max(len(reading) - len(seg_reading), 1)  # one mean per segment spent
-    noise_std = gains * np.sqrt(np.sum(jitter**2, axis=0) / dof)  # [N·m], joint
+    # the readings' jitter within segments, in joint torque [N·m]
+    noise_std = gains * np.sqrt(within_variance(effective, labels))
     predicted = np.column_stack(
         [
             cal.load_torque(seg_reading[:, j], seg_motion[:, j])

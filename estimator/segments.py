@@ -145,6 +145,17 @@ def segment_means(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
     return segment_rows(values, labels)[labels]
 
 
+def within_variance(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Variance of ``values`` (N, nq) about their segment's mean, per column.
+
+    One mean per segment is spent: the sum of squares is divided by N − G
+    (at least 1). Units: those of ``values``, squared.
+    """
+    within = values - segment_means(values, labels)
+    dof = max(len(values) - (int(labels.max()) + 1 if len(labels) else 0), 1)
+    return np.sum(within**2, axis=0) / dof
+
+
 def gls_chi2(residual, weights, white, held, labels) -> float:
     """``rᵀ Σ⁻¹ r`` under the model of :func:`gls_normal_equations` (same args)."""
     r = residual * np.sqrt(weights)
