@@ -25,7 +25,7 @@ mass into it (errors in variables); the UAV's motion, measured by the IMU,
 stays per sample. H is the regressor's first four columns (the inertia
 columns, the payload's own rotational inertia, are neglected: small against
 the arm's lever, and static poses do not excite them). ε ~ N(0, Rσ),
-``Rσ = diag(σ_j²)`` [N·m²], is white. Gear friction enters twice, as a
+``Rσ = diag(σ_j²)`` [N²·m²], is white. Gear friction enters twice, as a
 known and as an unknown part:
 
 * The direction term ``d·coulomb`` (nq, elementwise) is its systematic,
@@ -248,7 +248,7 @@ def build_step_function(arm) -> ca.Function:
     side = ca.if_else(turning, ca.sign(v), motion * (1 - unknown))
     y = tau_cal - side * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
     bias = ca.diag(par[lay_p.friction] ** 2 / 3.0 + unknown * par[lay_p.coulomb] ** 2)
-    sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N·m²]
+    sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N²·m²]
     noise = bias + sigma2
     # -- change detection: z is the mass correction a fresh filter (P0) would
     # draw from this sample alone, over its spread if nothing has changed

@@ -72,12 +72,11 @@ class OnlineTuning:
         rest_speed: A joint turning faster than this [rad/s] is moving: its
             kinematics enter per sample, not held at their mean since it last
             moved, and its friction opposes its velocity
-            (:mod:`estimator.online_step`). 0.1 rad/s, the batch fit's and
-            the calibration's fixed :data:`~estimator.segments.REST_SPEED`:
-            an AX-18A hunting around its goal buzzes across a tick edge and
-            its Present Speed reads up to six or seven steps of 0.0116 rad/s,
-            which is still rest; a real move is faster, or travels past
-            ``motion_threshold``, which restarts the mean too.
+            (:mod:`estimator.online_step`). Default: the batch fit's and the
+            calibration's fixed :data:`~estimator.segments.REST_SPEED` (why
+            it is 0.1 rad/s is said there); a move slower than it is seen
+            once it travels past ``motion_threshold``, which restarts the
+            mean too.
         shaking_acceleration, shaking_rate: A UAV accelerating faster than
             this [m/s²] (the IMU's linear acceleration, gravity excluded) or
             turning faster than this [rad/s] shakes the arm enough to re-seat

@@ -57,7 +57,7 @@ class ServoCalibration:
             reading is the controller's duty, and a DC motor's torque at a
             given duty falls with speed (back-EMF), so a joint turning at v
             delivers ``damping·v`` less than its reading says
-            (:meth:`ServoSpec.back_emf` gives it from the datasheet).
+            (``gain ·`` :attr:`ServoSpec.back_emf`, from the datasheet).
     """
 
     gain: float = 1.0
@@ -96,9 +96,11 @@ class ServoCalibration:
 
         Args:
             torque_reading: Uncalibrated torque in [N·m], servo sense.
-            last_motion: Sign of the joint's last motion (−1, 0, +1), URDF
-                sense (0: unknown, no correction).
-            velocity: Joint velocity in [rad/s], URDF sense.
+            last_motion: The side the Coulomb friction acts on: the sign of
+                the motion it opposes (−1, 0, +1), URDF sense; the joint's
+                last motion at rest (0: unknown, no correction).
+            velocity: Joint velocity in [rad/s], URDF sense (default 0: no
+                back-EMF taken off).
         """
         arr, scalar = _finite(torque_reading, "torque_reading")
         motion, _ = _finite(last_motion, "last_motion")
