@@ -25,23 +25,27 @@ from dataclasses import replace
 
 import numpy as np
 
-from cosim import Scenario, Stage, paper_series, paper_servos, series_a, simulate
+from cosim import Scenario, Stage, paper_series, paper_servos, simulate
 from cosim.demo import run_demo
 from cosim.evaluation import measurement_noise, settled
 from dynamics import ArmModel, Payload
 from estimator import BatchEstimator, cramer_rao_bound
 
 
-def simulation_speed(arm) -> float:
-    """Median simulated seconds per wall-clock second over the paper's runs."""
-    ratios = []
-    for i, scenario in enumerate(paper_series().values()):
+def simulation_speed(arm) -> tuple[float, dict]:
+    """Median simulated seconds per wall-clock second over the paper's runs.
+
+    Returns it and the runs: name → (scenario, recording), seed i for run i
+    as in the demo.
+    """
+    ratios, runs = [], {}
+    for i, (name, scenario) in enumerate(paper_series().items()):
         t0 = time.perf_counter()
-        simulate(scenario, arm, seed=i)
+        runs[name] = scenario, simulate(scenario, arm, seed=i)
         ratios.append(
             (scenario.duration + scenario.settle) / (time.perf_counter() - t0)
         )
-    return float(np.median(ratios))
+    return float(np.median(ratios)), runs
 
 
 def frictionless_efficiency(arm, runs: int) -> dict[str, tuple[float, float]]:
@@ -106,21 +110,20 @@ def frictionless_efficiency(arm, runs: int) -> dict[str, tuple[float, float]]:
     return out
 
 
-def friction_floor(arm) -> list[tuple[str, float]]:
+def friction_floor(arm, scenario, rec) -> list[tuple[str, float]]:
     """Batch error per stage of series A at POS(0, 90) with exact calibrations.
 
     The servos' exact calibration (gain, offset, back-EMF; no direction
     term) and a 20 mN·m friction band: what is left is what the servos' held
     friction and hunting put in the readings, which no calibration removes.
-    Returns (stage, error [kg]) per stage (seed 0, as the demo's run).
+    ``rec``: the demo's run A0-90 of ``scenario`` (seed 0, the paper's
+    servos). Returns (stage, error [kg]) per stage.
     """
     servos = paper_servos()
     cal = {
         name: replace(s.exact_calibration(), friction=0.02)
         for name, s in zip(arm.joint_names, servos, strict=True)
     }
-    scenario = series_a((0, 90))
-    rec = simulate(scenario, arm, servos, seed=0)
     batch = BatchEstimator(arm, cal, com_bounds=((0.0, 0.0),) * 3)
     out = []
     for k, stage in enumerate(scenario.stages):
@@ -135,12 +138,14 @@ def main() -> None:
     parser.add_argument("--skip-demo", action="store_true", help="no accuracy table")
     args = parser.parse_args()
     arm = ArmModel.from_urdf()
-    print(f"simulation speed: median {simulation_speed(arm):.1f}× real time")
+    speed, runs = simulation_speed(arm)
+    print(f"simulation speed: median {speed:.1f}× real time")
     if not args.skip_demo:
         with tempfile.TemporaryDirectory() as tmp:
             run_demo(tmp, progress=lambda text: print(text) if "\n" in text else None)
     floor = ", ".join(
-        f"{name} {err * 1000:+.1f} g" for name, err in friction_floor(arm)
+        f"{name} {err * 1000:+.1f} g"
+        for name, err in friction_floor(arm, *runs["A0-90"])
     )
     print(f"A0-90 batch error with the servos' exact calibration: {floor}")
     for label, (ratio, bound) in frictionless_efficiency(arm, args.runs).items():
