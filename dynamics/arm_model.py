@@ -297,10 +297,9 @@ class ArmModel:
         if pi is not None and payload.mass > 0.0:  # welded at the tool
             tool = data.oMf[self.tool_frame_id]
             total += tool.act(pin.Inertia.FromDynamicParameters(pi))
-        result = _rigid_inertia(total)
-        if vehicle is not None:
-            result = result + vehicle
-        return result
+        if vehicle is not None:  # given in the mount frame already
+            total += pin.Inertia(vehicle.mass, vehicle.com, vehicle.inertia)
+        return _rigid_inertia(total)
 
     def casadi_twin(self):
         """The CasADi twin of this model, built once (:mod:`dynamics.casadi_twin`)."""

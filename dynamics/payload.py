@@ -9,10 +9,12 @@ import numpy as np
 from .exceptions import InvalidInput
 from .validation import as_scalar, as_vector, frozen
 
-#: Slack of the inertia checks, relative to the largest principal moment [-]:
-#: URDF files print inertias with a few significant digits (four round by up
-#: to 5e-4 of a value), so exact triangle inequalities fail by rounding; with
-#: an absolute floor [kg·m²] for a body of no inertia at all.
+#: Slack of the inertia checks, relative to the trace (the sum of the three
+#: principal moments) [-]: URDF files print inertias with a few significant
+#: digits (four round each value by up to 5e-4 of itself), so a triangle
+#: inequality that holds exactly, summing three such values, can fail by up
+#: to 5e-4 of their total; with an absolute floor [kg·m²] for a body of no
+#: inertia at all.
 _INERTIA_SLACK = 5e-4
 _INERTIA_FLOOR = 1e-12
 
@@ -32,7 +34,7 @@ def _checked_inertia(value: object, mass: float) -> np.ndarray:
         raise InvalidInput("inertia", value, f"must be 3×3, is {inertia.shape}")
     if not np.isfinite(inertia).all():
         raise InvalidInput("inertia", value, "holds NaN or inf")
-    slack = max(_INERTIA_SLACK * np.abs(inertia).max(), _INERTIA_FLOOR)
+    slack = max(_INERTIA_SLACK * abs(np.trace(inertia)), _INERTIA_FLOOR)
     if not np.allclose(inertia, inertia.T, rtol=0.0, atol=slack):
         raise InvalidInput("inertia", value, "is not symmetric")
     principal = np.linalg.eigvalsh(inertia)
@@ -44,7 +46,8 @@ def _checked_inertia(value: object, mass: float) -> np.ndarray:
         )
     if mass == 0.0 and principal[2] > _INERTIA_FLOOR:
         raise InvalidInput("inertia", value, "is non-zero for a massless body")
-    return inertia
+    # symmetric within rounding: keep the symmetric part (π reads one half)
+    return (inertia + inertia.T) / 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,18 +111,6 @@ class RigidInertia:
                 origin[2, 2],
             ]
         )
-
-    def __add__(self, other: RigidInertia) -> RigidInertia:
-        """Two bodies, both described in the same frame, as one rigid body."""
-        mass = self.mass + other.mass
-        if mass == 0.0:
-            return RigidInertia(0.0)
-        com = (self.mass * self.com + other.mass * other.com) / mass
-        inertia = np.zeros((3, 3))
-        for body in (self, other):
-            d = body.com - com
-            inertia += body.inertia - body.mass * _skew(d) @ _skew(d)
-        return RigidInertia(mass, com, inertia)
 
 
 @dataclass(frozen=True, eq=False)

@@ -140,11 +140,27 @@ def test_bad_payload_names_the_field(kwargs, field):
     assert err.value.argument == field
 
 
-def test_a_thin_plate_printed_to_four_digits_is_a_rigid_body():
-    # Izz = Ixx + Iyy exactly, 2.468e-4, printed 0.0002469: the triangle
-    # inequality fails by the rounding, 4e-4 of the value
-    plate = Payload(0.1, inertia=np.diag([0.0001234, 0.0001234, 0.0002469]))
-    assert plate.inertia[2, 2] == 0.0002469
+@pytest.mark.parametrize(
+    "moments",
+    [
+        # Izz = Ixx + Iyy exactly, 2.468e-4, printed 0.0002469: the triangle
+        # inequality fails by the rounding, 4e-4 of the value
+        (0.0001234, 0.0001234, 0.0002469),
+        # a thin plate of unequal sides: three values, each rounded, fail by
+        # 8e-8 kg·m², 6.5e-4 of the largest moment but 3.2e-4 of the trace
+        (1.211e-4, 2.523e-6, 1.237e-4),
+    ],
+)
+def test_a_thin_plate_printed_to_four_digits_is_a_rigid_body(moments):
+    plate = Payload(0.1, inertia=np.diag(moments))
+    np.testing.assert_array_equal(np.diag(plate.inertia), moments)
+
+
+def test_an_inertia_asymmetric_by_rounding_is_kept_symmetric():
+    inertia = np.diag([2e-4, 3e-4, 4e-4])
+    inertia[0, 1], inertia[1, 0] = 1.0e-5, 1.0001e-5  # [kg·m²]
+    plate = Payload(0.1, inertia=inertia)
+    assert plate.inertia[0, 1] == plate.inertia[1, 0] == pytest.approx(1.00005e-5)
 
 
 def test_unnormalised_quaternion_reaches_the_user(paper_arm):
