@@ -76,7 +76,9 @@ def test_cross_validation_error_is_about_the_friction_spread(result):
     spread = np.array([cal.friction for cal in TRUE]) / np.sqrt(3)
     ratio = result.cv_rms / spread
     assert (ratio > 1.1 - 4 * 0.16).all() and (ratio < 1.1 + 4 * 0.16).all()
-    assert (result.cv_rms >= result.residual_rms * 0.99).all()
+    # a held-out pose's own error is not fitted away: over those 40 seeds the
+    # cross-validated RMS is at least 1.045 × the in-sample one
+    assert (result.cv_rms > 1.02 * result.residual_rms).all()
 
 
 def test_estimators_accept_the_result_and_its_file(arm, result, tmp_path):

@@ -84,13 +84,19 @@ def test_online_takes_the_back_emf_out(paper_arm, calibrations):
 
 def test_calibrate_takes_the_damping_from_the_datasheet(paper_arm):
     poses = [(0, 90), (30, 60), (60, 30), (90, 0)]
+    # readings half the torque: a fitted gain of 2, which the damping carries
+    half = ServoCalibration(gain=2.0)
     runs = [
-        static_recording(paper_arm, poses, None),
-        static_recording(paper_arm, poses, PAYLOAD),
+        Recording(r.t, r.q, half.invert(r.tau), truth=r.truth)
+        for r in (
+            static_recording(paper_arm, poses, None),
+            static_recording(paper_arm, poses, PAYLOAD),
+        )
     ]
     result = calibrate(paper_arm, runs, servos=["MX-28", AX18A])
     for cal, spec in zip(result.calibrations.values(), (MX28, AX18A), strict=True):
-        assert cal.damping == pytest.approx(cal.gain * spec.back_emf, rel=1e-12)
+        assert cal.gain == pytest.approx(2.0, rel=1e-9)
+        assert cal.damping == pytest.approx(2.0 * spec.back_emf, rel=1e-9)
     plain = calibrate(paper_arm, runs)
     assert all(c.damping == 0.0 for c in plain.calibrations.values())
     with pytest.raises(InvalidInput, match="servos"):
@@ -121,9 +127,9 @@ def test_encoder_flicker_with_a_jumping_reading_is_no_load(paper_arm):
     # with a friction band the segment's bias is common and only the
     # within-segment co-variation is left: regressed per sample it read 39 g
     # into the flicker; held over the rest window the mean of the two
-    # flicker poses' torques differs from the mean pose's by the second-order
-    # term, ~τ''·δ²/8 ≈ 1e-6 N·m: about a milligram per joint; 10 mg bounds
-    # that with an order to spare
+    # flicker poses' torques differs from the mean pose's by a second-order
+    # term (~τ''·δ²/8 ≈ 1e-6 N·m per joint): 5.6 mg measured here, which
+    # 10 mg bounds (the per-sample regression's error was 39 g)
     band = {n: ServoCalibration(friction=0.03) for n in paper_arm.joint_names}
     fit = BatchEstimator(paper_arm, band, com_bounds=CENTRED).fit(
         _flickering(paper_arm)
@@ -193,7 +199,9 @@ def test_online_follows_an_arm_moving_inside_one_friction_draw(paper_arm, hz):
 def test_online_follows_a_slow_creep(paper_arm, speed):
     # both joints creeping at 0.02 or 0.05 rad/s (under rest_speed), exact
     # data: the held mean restarts every motion_threshold (6 mrad) of travel,
-    # so it lags by at most 3 mrad, ~3 mN·m of torque: 3 g at worst
+    # so it lags by at most 3 mrad, ~3 mN·m of torque: 3 g at worst; averaged
+    # over the draw, 0.27 and 0.23 g measured (without the restart on travel
+    # 1.33 and 0.72 g): 0.6 g bounds it
     t = np.arange(0.0, 10.0, 0.02)
     q = np.radians([20.0, 20.0]) + speed * t[:, None]
     v, a = np.full_like(q, speed), np.zeros_like(q)
@@ -209,7 +217,7 @@ def test_online_follows_a_slow_creep(paper_arm, speed):
         Recording(t, q, tau, v=v, a=a)
     )
     assert run[-1].n_rejected == 0
-    assert np.abs([e.mass - PAYLOAD.mass for e in run[50:]]).max() < 0.003
+    assert np.abs([e.mass - PAYLOAD.mass for e in run[50:]]).max() < 0.0006
 
 
 def test_fitted_gain_carries_the_back_emf_with_it(paper_arm):
@@ -363,9 +371,11 @@ def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
         )
         assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
         assert abs(fit.mass - PAYLOAD.mass) < 0.003
-    # given the noise, the residuals (±coulomb) are what the band says: with
-    # coulomb² left out of it, χ²/dof would be ~75
-    assert fit.extras["chi2_per_dof"] < 2
+    # given the noise, the shaking samples' residuals (±coulomb) are what the
+    # band says: χ²/dof 0.92 (with coulomb² left out of the band, ~75); the
+    # sag before them, where d = 0 for its first 6 mrad, is left out
+    shaken = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED)
+    assert shaken.fit(rec.select(rec.t >= 0.5)).extras["chi2_per_dof"] < 1.5
     tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)
     # no false grasp or release while it shakes (during the sag the
@@ -465,8 +475,10 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
     fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
     tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)[-1]
-    # noise-free and exactly modelled: both are exact to well under 0.1 g
-    # (the batch fit to round-off, the online filter to its random walk)
+    # noise-free: 0.05 g off for the batch fit (the 12 % of samples at the
+    # turning points, |v| under the rest speed, have their side unknown; on
+    # the sliding samples alone it is exact to round-off), 0.002 g for the
+    # online filter: 0.1 g bounds both
     for estimate in (fit, online):
         assert abs(estimate.mass - PAYLOAD.mass) < 1e-4
     # the same data without the speeds (the accelerations kept): no joint

@@ -182,7 +182,8 @@ def test_from_raw_speed_gives_velocity_and_acceleration():
 
 
 def test_a_selection_keeps_the_whole_drop_report():
-    # 6 samples, 3 dropped: the report has as many rows as there are samples
+    # 6 samples, 3 dropped: the report has as many rows as the recording has
+    # samples, the case a selection once sliced like a per-sample array
     t, ticks, load = _raw(6)
     t = t.copy()
     t[[1, 3, 5]] = np.nan
@@ -229,7 +230,7 @@ def test_last_motion_is_the_schmitt_trigger_and_survives_save_and_select(tmp_pat
     q = np.cumsum(steps, axis=0)
     rec = Recording(np.arange(200) * 0.02, q, np.zeros((200, 2)))
     expected = motion_signs(q)[0]
-    assert np.abs(expected).sum() > 0  # the walk moves both ways
+    assert (expected == 1).any() and (expected == -1).any()  # moves both ways
     np.testing.assert_array_equal(rec.last_motion, expected)
     # a selection keeps each sample's direction, though it no longer sees
     # the motion that set it; a saved recording keeps it too
