@@ -25,19 +25,16 @@ def _rows(path):
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    """One quick demo through the API and one through the CLI (same seed).
-
-    Also the wall-clock time around the API call [s], which must contain the
-    demo's own account of it.
+    """One quick demo through the API (the CLI runs the full one in
+    test_readme.py), and the wall-clock time around the call [s], which must
+    contain the demo's own account of it.
     """
     api_dir = tmp_path_factory.mktemp("api")
-    cli_dir = tmp_path_factory.mktemp("cli")
     lines: list[str] = []
     started = time.perf_counter()
     result = run_demo(api_dir, quick=True, progress=lines.append)
     elapsed = time.perf_counter() - started
-    status = main(["demo", "--quick", "--out", str(cli_dir)])
-    return result, api_dir, cli_dir, status, lines, elapsed
+    return result, api_dir, lines, elapsed
 
 
 def test_quick_runs_are_the_paper_runs_shortened():
@@ -61,25 +58,19 @@ def test_unwritable_out_is_exit_2(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_demo_writes_every_file(demo):
-    result, api_dir, cli_dir, status, lines, elapsed = demo
-    assert status == 0
+    result, api_dir, lines, elapsed = demo
     # the demo times itself from inside the call: within what the caller saw
     assert 0 < result.seconds <= elapsed
     names = ["results.csv", "table_one.csv", "summary.csv"]
     names += [f"figure_{run}.png" for run in RUNS]
-    for directory in (api_dir, cli_dir):
-        for name in names:
-            path = directory / name
-            assert path.is_file(), path
-            assert path.stat().st_size > 0, path
-            if name.endswith(".png"):
-                assert path.read_bytes()[:8] == PNG_MAGIC, path
+    for name in names:
+        path = api_dir / name
+        assert path.is_file(), path
+        assert path.stat().st_size > 0, path
+        if name.endswith(".png"):
+            assert path.read_bytes()[:8] == PNG_MAGIC, path
     assert sorted(p.name for p in result.files) == sorted(names)
     assert any(line.startswith("[3/6] A90-0: simulated 16 s in") for line in lines)
-    # same seed, same numbers, whichever way the demo is started
-    assert (api_dir / "results.csv").read_text() == (
-        cli_dir / "results.csv"
-    ).read_text()
 
 
 @pytest.mark.slow

@@ -51,12 +51,13 @@ def _demo_rows() -> list[str]:
 
 
 @pytest.mark.slow
-def test_readme_demo_rows_are_what_the_demo_prints(tmp_path):
-    from cosim.demo import run_demo
+def test_readme_demo_rows_are_what_the_demo_prints(tmp_path, capsys):
+    # the README's first command, ``skyscale demo``, as the shell starts it
+    from cosim.cli import main
 
-    printed: list[str] = []
-    run_demo(tmp_path, progress=printed.append)
-    lines = "\n".join(printed).splitlines()
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert (tmp_path / "results.csv").is_file()
     rows = _demo_rows()
     assert rows
     for row in rows:
