@@ -118,12 +118,19 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     n = len(recording)
     regressor = np.empty((n, arm.nq, 10))
     arm_torque = np.empty((n, arm.nq))
+    # building a BaseMotion (its checks, its rotation) costs twice the model
+    # call: samples with the same motion (a hovering UAV's, all) share one
+    motions: dict[bytes, object] = {}
+    base = recording.base
     for k in range(n):
+        key = b"" if base is None else base[k].tobytes()
+        if key not in motions:
+            motions[key] = recording.base_motion(k)
         args = (
             recording.q[k],
             recording.velocity(k),
             recording.acceleration(k),
-            recording.base_motion(k),
+            motions[key],
         )
         arm_torque[k], regressor[k] = arm.torques_and_regressor(*args)
     # the side the friction acts on: against a sliding joint's velocity, or
