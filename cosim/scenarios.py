@@ -109,20 +109,22 @@ def series_c(pose=(45, 45), mass=0.0363, stage_duration=15.0, rate=50.0) -> Scen
 def paper_series(
     rate: float = 50.0,
     *,
-    stage_a: float = 10.0,
-    stage_b: float = 10.0,
-    stage_c: float = 15.0,
+    stage_a: float | None = None,
+    stage_b: float | None = None,
+    stage_c: float | None = None,
 ) -> dict[str, Scenario]:
     """All six of the paper's runs, by the paper's names, read at ``rate`` [Hz].
 
     Args:
         rate: Servo read rate [Hz].
         stage_a, stage_b, stage_c: Length of each stage of series A, B and C
-            [s] (the paper's: 10, 10 and 15 s).
+            [s]; None: each series' own default (the paper's).
     """
-    a = {"stage_duration": stage_a, "rate": rate}
-    b = {"stage_duration": stage_b, "rate": rate}
-    c = {"stage_duration": stage_c, "rate": rate}
+
+    def args(stage):
+        return {"rate": rate} | ({} if stage is None else {"stage_duration": stage})
+
+    a, b, c = args(stage_a), args(stage_b), args(stage_c)
     return {
         "A0-90": series_a((0, 90), **a),
         "A45-45": series_a((45, 45), **a),

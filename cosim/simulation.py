@@ -84,6 +84,11 @@ def simulate(
             "servo", len(servos), f"needs one servo per joint ({arm.nq})"
         )
     scenario.check_limits(arm.lower_limits, arm.upper_limits)
+    volts = {s.voltage for s in servos}
+    if len(volts) > 1:  # the readings are decoded at one supply
+        raise ScenarioError(
+            "servo.voltage", sorted(volts), "must be the same for every servo"
+        )
     if not (np.isfinite(step) and 0 < step <= 0.5 / scenario.rate):
         raise ScenarioError("step", step, f"must be in (0, {0.5 / scenario.rate}] s")
     plant = ArmPlant(_with_rotor_inertia(arm, servos))

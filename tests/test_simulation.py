@@ -177,6 +177,14 @@ def test_pose_with_the_wrong_angle_count_is_refused_naming_it(paper_arm):
     assert err.value.field == "three.pose_deg"
 
 
+def test_servos_on_different_supplies_are_refused(paper_arm):
+    # one bus, one supply: the readings are decoded at it
+    scenario = Scenario("x", (Stage("a", 1.0, (45, 45)),))
+    with pytest.raises(ScenarioError) as err:
+        simulate(scenario, paper_arm, servo=(mx28(voltage=12.0), ax18a(voltage=11.1)))
+    assert err.value.field == "servo.voltage"
+
+
 def test_servo_count_must_match_the_arm(paper_arm):
     scenario = Scenario("x", (Stage("a", 1.0, (45, 45)),))
     with pytest.raises(ScenarioError, match="servo"):
