@@ -38,7 +38,8 @@ def _normalised_quaternion(name: str, value: object) -> np.ndarray:
 def rotation_rows(x, y, z, w) -> list[list]:
     """Rows of the rotation matrix of the unit quaternion (x, y, z, w).
 
-    Plain arithmetic, so numbers and CasADi symbols alike (the twin's copy).
+    Plain arithmetic, so numbers and CasADi symbols alike: the numeric path
+    and the CasADi twin share this one formula.
     """
     return [
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from .exceptions import InvalidInput
 from .validation import as_scalar, as_vector, frozen
@@ -17,10 +18,6 @@ from .validation import as_scalar, as_vector, frozen
 #: inertia at all.
 _INERTIA_SLACK = 5e-4
 _INERTIA_FLOOR = 1e-12
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def _checked_inertia(value: object, mass: float) -> np.ndarray:
@@ -97,20 +94,8 @@ class RigidInertia:
         return self._params  # type: ignore[attr-defined]
 
     def _compute_parameters(self) -> np.ndarray:
-        m, c = self.mass, self.com
-        origin = self.inertia - m * _skew(c) @ _skew(c)  # [kg·m²], about origin
-        return np.array(
-            [
-                m,
-                *(m * c),
-                origin[0, 0],
-                origin[0, 1],
-                origin[1, 1],
-                origin[0, 2],
-                origin[1, 2],
-                origin[2, 2],
-            ]
-        )
+        # Pinocchio's own conversion, as the arm's bodies get (parallel axis)
+        return pin.Inertia(self.mass, self.com, self.inertia).toDynamicParameters()
 
 
 @dataclass(frozen=True, eq=False)
