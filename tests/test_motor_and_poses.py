@@ -28,7 +28,11 @@ from estimator import BatchEstimator, OnlineEstimator, Recording, calibrate
 from estimator.payload_model import hold_static_poses, regression_data
 
 PAYLOAD = Payload(0.2)
+#: The batch fit's CoM box pinned at the grasp point [m].
 CENTRED = ((0.0, 0.0),) * 3
+#: The online filter told the same: prior std of m 0.5 kg, of each m·c
+#: 1e-4 kg·m (m·c held near 0).
+CENTRED_PRIOR = (0.5, 1e-4, 1e-4, 1e-4)
 #: The paper's servos' back-EMF at a gain of 1 [N·m·s/rad].
 DAMPING = np.array([MX28.back_emf, AX18A.back_emf])
 
@@ -75,7 +79,7 @@ def test_batch_takes_the_back_emf_out(paper_arm, calibrations):
 def test_online_takes_the_back_emf_out(paper_arm, calibrations):
     with_emf, without = calibrations
     rec = _lifting(paper_arm, DAMPING)
-    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    tuning = {"prior_std": CENTRED_PRIOR}
     last = OnlineEstimator(paper_arm, with_emf, noise_std=0.01, **tuning).run(rec)
     assert last[-1].mass == pytest.approx(PAYLOAD.mass, abs=1e-4)
     biased = OnlineEstimator(paper_arm, without, noise_std=0.01, **tuning).run(rec)
@@ -145,7 +149,7 @@ def test_online_holds_the_pose_under_encoder_flicker(paper_arm):
     # random walk's weighting of the zero-mean jumps leaving about 0.5 g
     rec = _flickering(paper_arm)
     band = {n: ServoCalibration(friction=0.03) for n in paper_arm.joint_names}
-    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    tuning = {"prior_std": CENTRED_PRIOR}
     last = OnlineEstimator(paper_arm, band, noise_std=0.01, **tuning).run(rec)[-1]
     assert last.n_rejected == 0
     assert last.mass == pytest.approx(PAYLOAD.mass, abs=2e-3)
@@ -187,7 +191,7 @@ def test_online_follows_an_arm_moving_inside_one_friction_draw(paper_arm, hz):
     )
     tau += rng.normal(0.0, 0.005, tau.shape)
     band = {n: ServoCalibration(friction=0.02) for n in paper_arm.joint_names}
-    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    tuning = {"prior_std": CENTRED_PRIOR}
     estimator = OnlineEstimator(paper_arm, band, noise_std=0.005, **tuning)
     run = estimator.run(Recording(t, q, tau, v=v, a=a))
     assert run[-1].n_rejected <= 0.03 * len(t)  # the χ² gate's share, and a few
@@ -212,7 +216,7 @@ def test_online_follows_a_slow_creep(paper_arm, speed):
         ]
     )
     band = {n: ServoCalibration(friction=0.02) for n in paper_arm.joint_names}
-    tuning = {"prior_std": (0.5, 1e-4, 1e-4, 1e-4)}
+    tuning = {"prior_std": CENTRED_PRIOR}
     run = OnlineEstimator(paper_arm, band, noise_std=0.005, **tuning).run(
         Recording(t, q, tau, v=v, a=a)
     )
@@ -376,7 +380,7 @@ def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
     # sag before them, where d = 0 for its first 6 mrad, is left out
     shaken = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED)
     assert shaken.fit(rec.select(rec.t >= 0.5)).extras["chi2_per_dof"] < 1.5
-    tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
+    tuning = dict(prior_std=CENTRED_PRIOR, noise_std=0.002)  # σ [N·m]
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)
     # no false grasp or release while it shakes (during the sag the
     # direction is not known before 6 mrad of travel: a change there)
@@ -423,7 +427,7 @@ def test_still_samples_after_shaking_are_a_new_friction_draw(paper_arm):
         name: ServoCalibration(coulomb=coulomb, friction=band)
         for name in paper_arm.joint_names
     }
-    tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
+    tuning = dict(prior_std=CENTRED_PRIOR, noise_std=0.002)  # σ [N·m]
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)
     assert not any("change" in e.events for e in online)
     last = online[-1]
@@ -473,7 +477,7 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
         for n in paper_arm.joint_names
     }
     fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
-    tuning = dict(prior_std=(0.5, 1e-4, 1e-4, 1e-4), noise_std=0.002)
+    tuning = dict(prior_std=CENTRED_PRIOR, noise_std=0.002)  # σ [N·m]
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)[-1]
     # noise-free: 0.05 g off for the batch fit (the 12 % of samples at the
     # turning points, |v| under the rest speed, have their side unknown; on
