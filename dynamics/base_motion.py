@@ -22,6 +22,15 @@ GRAVITY_WORLD = frozen(np.array([0.0, 0.0, -GRAVITY]))
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
+#: Where each quantity sits in :meth:`BaseMotion.as_vector`'s 13 numbers:
+#: the quaternion (x, y, z, w), ω [rad/s] and α [rad/s²] (mount frame), the
+#: linear acceleration [m/s²] (world frame, gravity excluded).
+ORIENTATION = slice(0, 4)
+ANGULAR_VELOCITY = slice(4, 7)
+ANGULAR_ACCELERATION = slice(7, 10)
+LINEAR_ACCELERATION = slice(10, 13)
+
+
 def _normalised_quaternion(name: str, value: object) -> np.ndarray:
     quat = as_vector(name, value, 4)
     norm = float(np.linalg.norm(quat))
@@ -175,7 +184,12 @@ class BaseMotion:
     def from_vector(cls, values: object) -> BaseMotion:
         """Inverse of :meth:`as_vector`."""
         vec = as_vector("base", values, 13)
-        return cls(vec[0:4], vec[4:7], vec[7:10], vec[10:13])
+        return cls(
+            vec[ORIENTATION],
+            vec[ANGULAR_VELOCITY],
+            vec[ANGULAR_ACCELERATION],
+            vec[LINEAR_ACCELERATION],
+        )
 
     @property
     def gravity_in_mount(self) -> np.ndarray:

@@ -26,7 +26,15 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from .base_motion import GRAVITY_WORLD, BaseMotion, rotation_rows
+from .base_motion import (
+    ANGULAR_ACCELERATION,
+    ANGULAR_VELOCITY,
+    GRAVITY_WORLD,
+    LINEAR_ACCELERATION,
+    ORIENTATION,
+    BaseMotion,
+    rotation_rows,
+)
 from .payload import Payload
 
 TORQUES_NAME = "skyscale_torques"
@@ -102,9 +110,10 @@ class CasadiTwin:
         n = arm.nq
         q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
         base, pi = ca.SX.sym("base", 13), ca.SX.sym("pi", 10)
-        rot_wm = _rotation_xyzw(base[0:4])
-        vel = {1: _Motion(ca.SX.zeros(3), base[4:7])}
-        acc = {1: _Motion(rot_wm.T @ (base[10:13] - GRAVITY_WORLD), base[7:10])}
+        rot_wm = _rotation_xyzw(base[ORIENTATION])
+        vel = {1: _Motion(ca.SX.zeros(3), base[ANGULAR_VELOCITY])}
+        specific = base[LINEAR_ACCELERATION] - GRAVITY_WORLD
+        acc = {1: _Motion(rot_wm.T @ specific, base[ANGULAR_ACCELERATION])}
         data = model.createData()
         pin.computeJointJacobians(model, data, pin.neutral(model))
         frames, subspace = {}, {}

@@ -111,7 +111,12 @@ import math
 
 import casadi as ca
 
-from dynamics.base_motion import QUATERNION_NORM_TOLERANCE
+from dynamics.base_motion import (
+    ANGULAR_VELOCITY,
+    LINEAR_ACCELERATION,
+    ORIENTATION,
+    QUATERNION_NORM_TOLERANCE,
+)
 
 from .online_layout import (
     EVENT_CHANGE,
@@ -176,7 +181,7 @@ def build_step_function(arm) -> ca.Function:
     # -- bad input: decided on the raw input, then the arithmetic runs on a
     # harmless stand-in so that no NaN can reach even an unselected branch
     finite = ca.mmin(ca.fabs(inp) < 1e300)
-    quat_norm = ca.norm_2(inp[lay_in.base][:4])
+    quat_norm = ca.norm_2(inp[lay_in.base][ORIENTATION])
     bad_quat = finite * (ca.fabs(quat_norm - 1.0) > QUATERNION_NORM_TOLERANCE)
     bad_time = (ca.fabs(t) < 1e300) * started * (1 - (t > t_last))
     saturated = finite * ca.mmax(ca.fabs(reading) >= par[lay_p.saturation])
@@ -212,8 +217,8 @@ def build_step_function(arm) -> ca.Function:
     q_ref = state[st.q_ref]
     moved = ca.mmax(ca.fabs(q - q_ref) > par[lay_p.friction_decorrelation])
     shaking = ca.fmax(
-        ca.norm_2(base[10:13]) > par[lay_p.shaking_acceleration],
-        ca.norm_2(base[4:7]) > par[lay_p.shaking_rate],
+        ca.norm_2(base[LINEAR_ACCELERATION]) > par[lay_p.shaking_acceleration],
+        ca.norm_2(base[ANGULAR_VELOCITY]) > par[lay_p.shaking_rate],
     )
     redraw = ca.fmax(ca.fmax(1 - started, moved), shaking)
     cross = ca.if_else(redraw, ca.DM.zeros(4, nq), cross)

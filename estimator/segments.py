@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dynamics.base_motion import ANGULAR_VELOCITY, LINEAR_ACCELERATION
+
 from .motion import MOTION_THRESHOLD
 
 #: Joint speed [rad/s] above which a joint is moving (sliding), not at rest:
@@ -63,8 +65,8 @@ def shaking_samples(recording) -> np.ndarray:
     if recording.base is None:
         return np.zeros(len(recording), dtype=bool)
     base = np.asarray(recording.base)
-    return (np.linalg.norm(base[:, 10:13], axis=1) > SHAKING[0]) | (
-        np.linalg.norm(base[:, 4:7], axis=1) > SHAKING[1]
+    return (np.linalg.norm(base[:, LINEAR_ACCELERATION], axis=1) > SHAKING[0]) | (
+        np.linalg.norm(base[:, ANGULAR_VELOCITY], axis=1) > SHAKING[1]
     )
 
 
