@@ -98,20 +98,19 @@ def test_table_one_csv(demo):
     assert len(summary) == len(result.results) // 3
 
 
-#: [kg] per Table I row (0, 138, 273, 360 g): how far the quick demo's
-#: running average of 20 may be from the paper's. The statistic is the mean
-#: of the running average over the settled part of a 4 s stage of A0-90 (the
-#: last 2 s, evaluate's skip); the paper's algorithm does not use the fitted
-#: calibration, so only the run's simulation seed moves it (the sensor noise
-#: and the reads' timing). Its seed-to-seed spread s (sample std) was
-#: measured by simulating that run for seeds 0–29 in a scratch script (not
-#: kept): the mean m over the seeds was 9.6, 131.9, 267.9 and 353.0 g,
-#: s = 1.61, 0.33, 1.41 and 1.25 g (a servo hunting at the loop's rate is read
-#: at random phases). Tolerance = |paper − m| + 4 s (4 s: any seed's value,
-#: near normal, stays inside), rounded up to the gram: 3.7 + 6.4 = 10.1 → 11,
-#: 1.1 + 1.3 = 2.4 → 3, 0.2 + 5.6 = 5.8 → 6 and 2.7 + 5.0 = 7.7 → 8 g. The
-#: quick and full runs do not agree (the empty row reads 13.3 g on the full
-#: 10 s stages): these tolerances hold for the quick demo only.
+#: [kg] per Table I row (0, 138, 273, 360 g): how far the quick demo's running average
+#: of 20 may be from the paper's. The statistic is the mean of the running average over
+#: the settled part of a 4 s stage of A0-90 (the last 2 s, evaluate's skip); the paper's
+#: algorithm does not use the fitted calibration, so only the run's simulation seed
+#: moves it (the sensor noise and the reads' timing). Its seed-to-seed spread s (sample
+#: std) was measured by simulating that run for seeds 0–29 (``python
+#: benchmarks/table_one_spread.py``): the mean m over the seeds was 9.6, 131.9, 267.9
+#: and 353.0 g, s = 1.61, 0.33, 1.41 and 1.25 g (a servo hunting at the loop's rate is
+#: read at random phases). Tolerance = |paper − m| + 4 s (4 s: any seed's value, near
+#: normal, stays inside), rounded up to the gram: 3.7 + 6.4 = 10.1 → 11, 1.1 + 1.3 = 2.4
+#: → 3, 0.2 + 5.6 = 5.8 → 6 and 2.7 + 5.0 = 7.7 → 8 g. The quick and full runs do not
+#: agree (the empty row reads 13.3 g on the full 10 s stages): these tolerances hold for
+#: the quick demo only.
 TABLE_ONE_TOLERANCE = (0.011, 0.003, 0.006, 0.008)
 
 
