@@ -191,15 +191,6 @@ class ArmModel:
         finally:
             model.inertias[joint] = own
 
-    def _full_regressor(self) -> np.ndarray:
-        """Payload regressor over all 6 + nq generalized forces (after RNEA)."""
-        model, data = self.model, self.data
-        body = pin.frameBodyRegressor(model, data, self.tool_frame_id)
-        jac = pin.computeFrameJacobian(
-            model, data, self._q, self.tool_frame_id, pin.ReferenceFrame.LOCAL
-        )
-        return jac.T @ body
-
     # -------------------------------------------------------------------- API
     def joint_torques(self, q, v=None, a=None, base=None, payload=None) -> np.ndarray:
         """Torques the joint actuators must apply [N·m] (force [N] for prismatic).
@@ -230,9 +221,22 @@ class ArmModel:
         Izz]`` of the payload about the tool frame's origin, in tool-frame
         axes [kg, kg·m, kg·m²]. Arguments as :meth:`joint_torques`.
         """
+        return self._rnea_and_regressor(q, v, a, base)[1][6:]
+
+    def _rnea_and_regressor(self, q, v, a, base) -> tuple[np.ndarray, np.ndarray]:
+        """One RNEA pass: generalized forces (6 + nq,) and regressor (6 + nq, 10).
+
+        The forces are Pinocchio's buffer: copy them to keep them.
+        """
         self._load_state(q, v, a, base)
-        pin.rnea(self.model, self.data, self._q, self._v, self._a)
-        return self._full_regressor()[6:]
+        model, data = self.model, self.data
+        forces = pin.rnea(model, data, self._q, self._v, self._a)
+        # the tool body's regressor, carried to every generalized force
+        body = pin.frameBodyRegressor(model, data, self.tool_frame_id)
+        jac = pin.computeFrameJacobian(
+            model, data, self._q, self.tool_frame_id, pin.ReferenceFrame.LOCAL
+        )
+        return forces, jac.T @ body
 
     def torques_and_regressor(
         self, q, v=None, a=None, base=None
@@ -242,9 +246,8 @@ class ArmModel:
         One RNEA pass for both, as a fit needs them at every sample: (nq,)
         [N·m] and (nq, 10). Arguments as :meth:`joint_torques`.
         """
-        self._load_state(q, v, a, base)
-        tau = pin.rnea(self.model, self.data, self._q, self._v, self._a)[6:].copy()
-        return tau, self._full_regressor()[6:]
+        forces, regressor = self._rnea_and_regressor(q, v, a, base)
+        return forces[6:].copy(), regressor[6:]
 
     def mount_wrench(self, q, v=None, a=None, base=None, payload=None) -> np.ndarray:
         """Wrench that arm and payload exert on the UAV, at the mount.
@@ -260,9 +263,7 @@ class ArmModel:
 
     def mount_wrench_regressor(self, q, v=None, a=None, base=None) -> np.ndarray:
         """(6, 10) regressor of the payload's part of :meth:`mount_wrench`."""
-        self._load_state(q, v, a, base)
-        pin.rnea(self.model, self.data, self._q, self._v, self._a)
-        return -self._full_regressor()[:6]
+        return -self._rnea_and_regressor(q, v, a, base)[1][:6]
 
     def tool_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Rotation (3×3) and position [m] of the tool frame in the mount frame."""
