@@ -302,7 +302,8 @@ class Recording:
     def save(self, path: str | Path) -> None:
         """Write to ``.npz``, one array per field (``truth_<key>``, ``raw_<key>``).
 
-        Object arrays (the ``dropped`` report) are not written.
+        The ``dropped`` report of :meth:`from_raw` is written as three
+        columns (index, field, reason) and read back as it was.
         """
         arrays = {
             "t": self.t,
@@ -317,7 +318,12 @@ class Recording:
         for key, value in (self.truth or {}).items():
             arrays[f"truth_{key}"] = value
         for key, value in self.raw.items():
-            if value.dtype != object:
+            if key == "dropped":  # object rows: np.load refuses pickles
+                rows = np.asarray(value, dtype=object).reshape(-1, 3)
+                arrays["dropped_index"] = rows[:, 0].astype(int)
+                arrays["dropped_field"] = rows[:, 1].astype(str)
+                arrays["dropped_reason"] = rows[:, 2].astype(str)
+            else:
                 arrays[f"raw_{key}"] = value
         np.savez_compressed(path, format=np.array("skyscale-recording-1"), **arrays)
 
@@ -330,6 +336,10 @@ class Recording:
             fields = {k: data[k] for k in data.files}
         truth = {k[6:]: v for k, v in fields.items() if k.startswith("truth_")}
         raw = {k[4:]: v for k, v in fields.items() if k.startswith("raw_")}
+        if "dropped_index" in fields:
+            columns = ("dropped_index", "dropped_field", "dropped_reason")
+            rows = zip(*(fields[c].tolist() for c in columns), strict=True)
+            raw["dropped"] = np.array(list(rows), dtype=object).reshape(-1, 3)
         return cls(
             t=fields["t"],
             q=fields["q"],

@@ -240,3 +240,21 @@ def test_last_motion_is_the_schmitt_trigger_and_survives_save_and_select(tmp_pat
     np.testing.assert_array_equal(
         Recording.load(tmp_path / "part.npz").last_motion, expected[100:]
     )
+
+
+def test_a_saved_recording_keeps_its_drop_report(tmp_path):
+    t, ticks, load = _raw(12)
+    t = t.copy()
+    t[[5, 9]] = np.nan
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load, on_bad="drop")
+    rec.save(tmp_path / "run.npz")
+    back = Recording.load(tmp_path / "run.npz")
+    assert [tuple(row) for row in back.raw["dropped"]] == [
+        tuple(row) for row in rec.raw["dropped"]
+    ]
+    assert [i for i, _, _ in back.raw["dropped"]] == [5, 9]
+    # a clean recording's report is empty, and stays so
+    t, ticks, load = _raw(4)
+    clean = Recording.from_raw(t, SERVOS, ticks, load=load, on_bad="drop")
+    clean.save(tmp_path / "clean.npz")
+    assert Recording.load(tmp_path / "clean.npz").raw["dropped"].shape == (0, 3)
