@@ -29,6 +29,7 @@ from .segments import (
     gls_normal_equations,
     rest_windows,
     segment_means,
+    within_variance,
 )
 
 
@@ -74,8 +75,14 @@ class BatchEstimator:
         fit_calibration: Also fit each joint's gain and offset (the direction
             of the given calibration is kept, and its back-EMF per reading
             unit, ``damping / gain``, so that the damping follows the gain).
-            The readings are then regressors themselves, so the arm model is
-            not held at rest (holding one side only would bias the gain).
+            The readings are then regressors themselves: they are held at
+            their rest windows' means with the arm model (regressed sample
+            by sample, a hunting servo's jitter would shrink the gain), and
+            their jitter within those windows is the least white noise. With
+            one unknown load the arm's own torque varies with the pose
+            almost as the payload's does, so gain and mass trade off: expect
+            a wide σ and no valid estimate unless several loads or poses far
+            apart pin them.
         valid_mass_std: ``valid`` needs the mass's std below this [kg]: an
             identifiable but ill-conditioned mass is not one to fly with.
     """
@@ -153,13 +160,15 @@ class BatchEstimator:
         # shared by the pose's samples (generalised least squares over poses)
         labels = friction_segments(used)
         data = regression_data(self.arm, used)
-        if not self.fit_calibration:
-            # the model held at rest (see hold_static_poses); not when the
-            # reading is a regressor too: holding one side only would bias
-            # the gain
-            windows = rest_windows(used.q, used.v, labels)
-            data = hold_static_poses(data, windows)
         cals = self.calibrations
+        # the model held at rest (see hold_static_poses); the reading too
+        # when it is a regressor (fit_calibration), whose jitter is then the
+        # white noise: each window's mean stands for its samples (σ²/n)
+        windows = rest_windows(used.q, used.v, labels)
+        floor = 0.0  # a least white variance per joint [N²·m²]
+        if self.fit_calibration:
+            floor = within_variance(data.calibrated(cals), windows)
+        data = hold_static_poses(data, windows, readings=self.fit_calibration)
         held = held_variance(self.calibrations, data.side_unknown, labels)
         reading_cal = data.calibrated(cals)
         rows = None
@@ -174,27 +183,34 @@ class BatchEstimator:
         else:
             design, target = data.regressor, reading_cal - data.arm_torque
 
-        # unknown noise: start from equal weights, then learn it from residuals
-        variance = np.ones(self.arm.nq) if self.noise_std is None else self.noise_std**2
+        # unknown noise: start from equal weights, then learn it from the
+        # residuals; held readings (fit_calibration) have no scatter within a
+        # rest window, where their noise is their jitter
+        learn = self.noise_std is None
+        variance = np.ones(self.arm.nq) if learn else self.noise_std**2
         weights = np.ones_like(target)
         starts = self._initial_guesses(data, reading_cal)
-        for _ in range(3 if self.noise_std is None else 1):
+        for _ in range(3 if learn else 1):
             system = self._normal_equations(
                 design, target, weights, variance, held, labels
             )
             fits = [self._solve(system, design, target, start) for start in starts]
             x, residual, _, status = min(fits, key=lambda fit: fit[2])
             starts = [x]
-            if self.noise_std is None:
-                variance = white_variance(residual, target, labels, held)
+            if learn:
+                variance = np.maximum(
+                    white_variance(residual, target, labels, held), floor
+                )
         if self.loss == "huber":
             for _ in range(10):
-                if self.noise_std is None:
+                if learn:
                     # the outliers inflate the residuals' RMS: take a robust
                     # scale (the median absolute deviation) instead
                     within = residual - segment_means(residual, labels)
                     mad = 1.4826 * np.median(np.abs(within), axis=0)
-                    variance = np.maximum(mad**2, variance_floor(target))
+                    variance = np.maximum(
+                        mad**2, np.maximum(variance_floor(target), floor)
+                    )
                 scaled = np.abs(residual) / np.sqrt(variance + held[labels])
                 previous = weights
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
@@ -205,7 +221,9 @@ class BatchEstimator:
                 )
                 x, residual, _, status = self._solve(system, design, target, x)
         noise = Noise(variance, held, weights, labels)
-        return self._estimate(x, status, data, residual, noise, usable, rows)
+        # held readings repeat their window's mean: one residual per window
+        rows_seen = (windows.max() + 1) * self.arm.nq if self.fit_calibration else None
+        return self._estimate(x, status, data, residual, noise, usable, rows, rows_seen)
 
     def _calibration_rows(self, data) -> np.ndarray:
         """∂(residual)/∂(gain, offset) per sample: (N, nq, 2 nq)."""
@@ -266,8 +284,10 @@ class BatchEstimator:
         return x, residual, float(0.5 * z @ hess @ z - grad @ z), status
 
     def _estimate(
-        self, x, status, data, residual, noise, usable, rows
+        self, x, status, data, residual, noise, usable, rows, independent=None
     ) -> PayloadEstimate:
+        """The estimate at ``x``; ``independent``: how many of the residuals
+        are independent (default all), for χ²'s degrees of freedom."""
         nq = self.arm.nq
         theta = x[:4]
         sens = data.sensitivity(theta)  # (N, nq, 4)
@@ -291,7 +311,8 @@ class BatchEstimator:
         cov, cond = marginal_covariance(info)
         # a fit worse than its noise model says (χ²/dof > 1: a calibration
         # off, a friction band too narrow) widens its covariance accordingly
-        dof = max(residual.size - int(mask_all.sum()), 1)
+        independent = residual.size if independent is None else independent
+        dof = max(independent - int(mask_all.sum()), 1)
         chi2 = gls_chi2(residual, *noise.gls_terms())
         cov = mask_covariance(cov * max(1.0, chi2 / dof), mask_all, fixed)
         # an estimated value pinned at its box is no Gaussian estimate: its

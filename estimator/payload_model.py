@@ -146,7 +146,9 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     )
 
 
-def hold_static_poses(data: RegressionData, windows: np.ndarray) -> RegressionData:
+def hold_static_poses(
+    data: RegressionData, windows: np.ndarray, readings: bool = False
+) -> RegressionData:
     """``data`` with the arm model held at its mean over each rest window.
 
     In a window of several samples (the arm at rest,
@@ -167,12 +169,20 @@ def hold_static_poses(data: RegressionData, windows: np.ndarray) -> RegressionDa
     their second-order spread. The price: a UAV tilting slowly within one
     window (under ``SHAKING``) is averaged too, which widens the noise the
     fit learns (conservative, not biased).
+
+    ``readings``: hold the readings (and the speeds of the back-EMF term)
+    too, for a fit in which the reading is a regressor itself (a gain fitted
+    with the payload): there the reading's jitter would shrink the gain, the
+    same errors in variables from the other side.
     """
-    return replace(
-        data,
-        regressor=segment_means(data.regressor, windows),
-        arm_torque=segment_means(data.arm_torque, windows),
-    )
+    held = {
+        "regressor": segment_means(data.regressor, windows),
+        "arm_torque": segment_means(data.arm_torque, windows),
+    }
+    if readings:
+        held["reading"] = segment_means(data.reading, windows)
+        held["velocity"] = segment_means(data.velocity, windows)
+    return replace(data, **held)
 
 
 def identifiable_mask(

@@ -277,12 +277,14 @@ def test_fit_calibration_recovers_the_gain_with_a_known_centre_of_mass(arm):
 
 def test_fit_calibration_with_a_free_centre_of_mass_is_not_trusted(arm):
     # gain, mass and offset along the link trade off across these poses: the
-    # fit runs into its box, and must not call that an estimate
+    # fit's std says so (0.22 kg), it covers the truth, and the fit must not
+    # call that an estimate
     from dynamics import ServoCalibration
 
     start = {name: ServoCalibration(direction=-1) for name in arm.joint_names}
     est = BatchEstimator(arm, start, fit_calibration=True).fit(
         _geared_run(arm, Payload(0.2, (0.01, 0.0, -0.01)), seed=3)
     )
-    assert len(est.extras["at_bounds"]) > 0
+    assert est.mass_std > BatchEstimator(arm).valid_mass_std
+    assert abs(est.mass - 0.2) < 3 * est.mass_std
     assert not est.valid

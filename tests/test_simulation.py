@@ -240,3 +240,30 @@ def test_each_reads_truth_is_from_the_step_it_sampled(paper_arm, held):
         np.testing.assert_array_equal(
             rec.raw["position_ticks"][:, j], spec.rad_to_ticks(rec.truth["q"][:, j])
         )
+
+
+def test_a_gain_fitted_with_an_unknown_load_owns_up_to_its_trade_off(paper_arm):
+    # one unknown 0.2 kg at four poses: the arm's own torque varies with the
+    # poses almost as the payload's does, so gain and mass trade off, and
+    # the servos' held friction (the band given) leaves them unresolved. The
+    # fit must say so: σ wide enough to cover the truth, no valid estimate.
+    # Regressing sample by sample on the hunting readings once shrank both
+    # gains to their box (0.05) and reported m = 0 ± 3.5 g.
+    from dataclasses import replace
+
+    from cosim import paper_servos
+    from estimator import BatchEstimator
+
+    start = {
+        name: replace(servo.exact_calibration(), friction=0.02)
+        for name, servo in zip(paper_arm.joint_names, paper_servos(), strict=True)
+    }
+    poses = ((45, 45), (30, 60), (60, 10), (0, 90))
+    scenario = Scenario("one load", tuple(Stage(f"{p}", 4.0, p, 0.2) for p in poses))
+    rec = simulate(scenario, paper_arm, seed=0)
+    fit = BatchEstimator(
+        paper_arm, start, fit_calibration=True, com_bounds=((0.0, 0.0),) * 3
+    ).fit(rec.select(settled(scenario, rec, 2.0)))
+    assert len(fit.extras["at_bounds"]) == 0
+    assert abs(fit.mass - 0.2) < 3 * fit.mass_std
+    assert not fit.valid
