@@ -18,8 +18,8 @@ stage's settled part and joint, it prints:
   its direction term ``d · coulomb`` and back-EMF, less the true torque.
 
 ``left`` is what biases that stage's estimate, joint by joint; at
-POS(0, 90) 1 mN·m is about 1 g of payload. This is the measurement behind the README's "what
-limits the accuracy" and issue 4's closing notes.
+POS(0, 90) 1 mN·m is about 1 g of payload. This is the measurement behind
+the README's "what limits the accuracy" and issue 4's closing notes.
 """
 
 from __future__ import annotations
