@@ -70,15 +70,17 @@ def _polish(x, hess, grad, lo, hi, steps: int = 3):
     in z (``½ zᵀHz − gᵀz``) take the free variables to the optimum to
     round-off. A step is kept only if it lowers the cost (halved until it
     does): along a direction the data barely see, a full step could jump
-    anywhere.
+    anywhere. The change of cost is computed from the change of z, not as a
+    difference of two costs: a fit that explains its data brings the cost
+    to −½ (``BatchEstimator``'s scaling), where that difference is round-off.
     """
 
     def z_of(x):
         return np.concatenate([point_mass_parameters(x[:4]), x[4:]])
 
-    def cost(x):
-        z = z_of(x)
-        return float(0.5 * z @ hess @ z - grad @ z)
+    def change(x, trial):
+        z, dz = z_of(x), z_of(trial) - z_of(x)
+        return float(dz @ (hess @ z - grad) + 0.5 * dz @ hess @ dz)
 
     for _ in range(steps):
         free = (x > lo + 1e-9) & (x < hi - 1e-9)
@@ -90,11 +92,10 @@ def _polish(x, hess, grad, lo, hi, steps: int = 3):
         jac = jac[:, free]
         gradient = jac.T @ (hess @ z_of(x) - grad)
         step = -np.linalg.lstsq(jac.T @ hess @ jac, gradient, rcond=1e-12)[0]
-        before = cost(x)
         for _ in range(20):
             trial = x.copy()
             trial[free] = np.clip(x[free] + step, lo[free], hi[free])
-            if cost(trial) <= before:
+            if change(x, trial) <= 0.0:
                 x = trial
                 break
             step = step / 2
