@@ -19,7 +19,7 @@ from dynamics.exceptions import InvalidInput
 from .motion import MOTION_THRESHOLD
 from .online_layout import param_layout
 from .payload_model import calibration_list
-from .segments import POSE_RESOLUTION, REST_SPEED, SHAKING
+from .segments import REST_SPEED, SHAKING
 
 
 @dataclass(frozen=True)
@@ -56,11 +56,18 @@ class OnlineTuning:
             fallen below this fraction of the prior's (std ten times smaller).
         com_min_mass: Below this mass [kg] (or 3σ of it) c = m·c/m is NaN.
         friction_decorrelation: Joint motion [rad] after which a servo's
-            stuck friction is a new, independent draw (the filter's C ← 0):
-            0.02 rad (1.1°) is 13 ticks of a 4096-count encoder (MX-28) and 4
-            of the AX-18A's 1024 over 300°: well above ±1-tick jitter, so an
-            arm holding still never re-draws, and enough travel for the gear
-            to re-seat.
+            stuck friction is a new, independent draw (the filter's C ← 0).
+            Default :data:`~estimator.motion.MOTION_THRESHOLD` (0.006 rad),
+            the travel that counts as a motion: a joint that has moved that
+            far has slipped, and where it sticks again its gear holds
+            whatever the new pose needs, so the friction re-seats exactly
+            where the direction term sees a motion. An encoder flickering by
+            a tick at rest stays one draw. (A larger threshold keeps a
+            joint's creep into its pose, the sag after a grasp, in one draw
+            with the pose it comes to rest at: its lagging readings then
+            hold the estimate back for a second at the paper's POS(0, 90)
+            and POS(45, 45) with 138 g.) The batch fit's friction segments
+            use the same travel (:func:`~estimator.segments.friction_segments`).
         motion_threshold: How far [rad] a joint must move from where its
             last motion direction was set to count as a new motion, setting
             d = sign(q − q_last) (the direction term d·coulomb, see
@@ -103,7 +110,7 @@ class OnlineTuning:
     invalid_count: int = 3
     identifiable_ratio: float = 0.01
     com_min_mass: float = 0.02
-    friction_decorrelation: float = POSE_RESOLUTION  # as the batch fit's poses
+    friction_decorrelation: float = MOTION_THRESHOLD  # as the batch's segments
     motion_threshold: float = MOTION_THRESHOLD  # as Recording.last_motion
     rest_speed: float = REST_SPEED
     shaking_acceleration: float = SHAKING[0]

@@ -23,20 +23,25 @@ from .motion import MOTION_THRESHOLD
 #: samples at POS(0, 90), which then count as a move; an MX-28 one step).
 REST_SPEED = 0.1
 
-#: How far the joints may move and still be at one pose [rad]: a few
+#: How far apart two poses may be and still be one pose [rad], for grouping
+#: poses (:func:`pose_groups`, the calibration's cross-validation): a few
 #: encoder ticks (an AX-18A's tick is 0.005 rad), so that a servo hunting
-#: around its goal stays one pose, while a move of the arm starts another.
+#: around its goal, or sagging into it, stays one pose, while a move of the
+#: arm starts another. The friction re-seats at a smaller travel
+#: (:data:`~estimator.motion.MOTION_THRESHOLD`, :func:`static_segments`).
 POSE_RESOLUTION = 0.02
 
 
 def static_segments(
-    q: np.ndarray, *keys: np.ndarray, resolution: float = POSE_RESOLUTION
+    q: np.ndarray, *keys: np.ndarray, resolution: float = MOTION_THRESHOLD
 ) -> np.ndarray:
-    """A label per sample (N,): a new one whenever the arm leaves its pose.
+    """A label per sample (N,): a new one whenever a joint moves.
 
     Samples are taken in order; a segment ends when any joint is more than
     ``resolution`` [rad] from where the segment began, or any of ``keys``
-    (e.g. the known load, the run) changes.
+    (e.g. the known load, the run) changes. The default resolution is the
+    travel that counts as a motion (:data:`~estimator.motion.MOTION_THRESHOLD`):
+    over such a segment a servo's gear friction stays put.
     """
     labels = np.zeros(len(q), dtype=int)
     start = 0
@@ -95,17 +100,23 @@ def friction_side(recording) -> tuple[np.ndarray, np.ndarray]:
 def friction_segments(recording) -> np.ndarray:
     """Segments over which a servo's friction stays put (N,) labels.
 
-    The arm holding a pose on a still UAV keeps its friction: one segment
-    per pose (:func:`static_segments`). A shaking UAV re-seats the gears all
+    The arm holding a pose on a still UAV keeps its friction: a segment ends
+    where a joint has moved more than :data:`~estimator.motion.MOTION_THRESHOLD`
+    from where it began (:func:`static_segments` at that resolution: a joint
+    that moved slipped, and re-seats where it sticks again; the travel the
+    direction term counts as a motion, the online filter's re-draw). A
+    servo hunting by a tick around its goal stays one segment. A shaking
+    UAV re-seats the gears all
     the time (the dither that lets slow up-and-down motion average friction
     out): every such sample (:func:`shaking_samples`) is a segment of its own,
     and the still samples after it start a new one.
     """
     shaking = shaking_samples(recording)
+    q = np.asarray(recording.q)
     if not shaking.any():
-        return static_segments(np.asarray(recording.q))
+        return static_segments(q)
     # still samples after shaking start a segment: the gears re-seated
-    labels = static_segments(np.asarray(recording.q), np.cumsum(shaking))
+    labels = static_segments(q, np.cumsum(shaking))
     out = labels.copy()
     out[shaking] = labels.max() + 1 + np.arange(int(shaking.sum()))
     # numbered in order of appearance, as static_segments numbers them
@@ -218,4 +229,4 @@ def rest_windows(q: np.ndarray, v: np.ndarray | None, labels: np.ndarray) -> np.
     else:
         fast = (np.abs(np.asarray(v, dtype=float)) > REST_SPEED).any(axis=1)
     # a fast sample changes the key: a new window starts there
-    return static_segments(q, labels, np.cumsum(fast), resolution=MOTION_THRESHOLD)
+    return static_segments(q, labels, np.cumsum(fast))

@@ -173,8 +173,9 @@ def test_hold_static_poses_averages_only_held_segments(paper_arm):
 
 @pytest.mark.parametrize("hz", [3.0, 6.0])
 def test_online_follows_an_arm_moving_inside_one_friction_draw(paper_arm, hz):
-    # POS(45, 45) ± 15 mrad: under the 0.02 rad that re-draws the friction
-    # bias, over the 6 mrad that counts as a motion; exact data, 5 mN·m noise.
+    # POS(45, 45) ± 15 mrad, over the 6 mrad that counts as a motion, with
+    # the friction's re-draw set above it (0.02 rad) to keep one draw; exact
+    # data, 5 mN·m noise.
     # Held at a running mean the arm's own motion would be lost (most samples
     # gated); a joint that moves restarts its mean, so the model follows it.
     rng = np.random.default_rng(int(hz))
@@ -191,7 +192,7 @@ def test_online_follows_an_arm_moving_inside_one_friction_draw(paper_arm, hz):
     )
     tau += rng.normal(0.0, 0.005, tau.shape)
     band = {n: ServoCalibration(friction=0.02) for n in paper_arm.joint_names}
-    tuning = {"prior_std": CENTRED_PRIOR}
+    tuning = {"prior_std": CENTRED_PRIOR, "friction_decorrelation": 0.02}
     estimator = OnlineEstimator(paper_arm, band, noise_std=0.005, **tuning)
     run = estimator.run(Recording(t, q, tau, v=v, a=a))
     assert run[-1].n_rejected <= 0.03 * len(t)  # the χ² gate's share, and a few
@@ -303,6 +304,23 @@ def test_rest_windows_end_at_travel_and_at_a_fast_sample():
     labels = np.array([0] * 7 + [1])  # a new friction segment at 7
     np.testing.assert_array_equal(rest_windows(q, v, labels), [0, 0, 1, 1, 1, 2, 2, 3])
     np.testing.assert_array_equal(rest_windows(q, None, labels), [0] * 5 + [1, 1, 2])
+
+
+def test_a_joint_that_moves_re_seats_its_gears(paper_arm):
+    # one travel for "moved" everywhere: past motion_threshold (6 mrad) from
+    # where the segment began a new friction segment starts, as the online
+    # filter re-draws there; a tick's flicker (5 mrad) stays one segment
+    from estimator.motion import MOTION_THRESHOLD
+    from estimator.online_tuning import OnlineTuning
+    from estimator.segments import friction_segments
+
+    rec = static_recording(paper_arm, [(45, 45)], PAYLOAD, samples_per_pose=8)
+    q = rec.q.copy()
+    q[[1, 3], 1] += 0.005  # an AX-18A tick back and forth
+    q[5:, 0] += 0.007  # a creep past the threshold
+    moved = Recording(rec.t, q, rec.tau)
+    np.testing.assert_array_equal(friction_segments(moved), [0] * 5 + [1] * 3)
+    assert OnlineTuning().friction_decorrelation == MOTION_THRESHOLD
 
 
 def test_a_shaking_uav_re_seats_the_gears_at_every_sample(paper_arm):

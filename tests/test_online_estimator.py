@@ -534,9 +534,9 @@ def numpy_filter(arm, params, samples, consider=True):
 
 def pose_tour(arm, seed, friction=FRICTION):
     """t, q, tau: 13 samples over three poses, with a 0.5° nudge of joint 1
-    (under the decorrelation) at the first, in two 0.25° steps (4.4 mrad,
-    under motion_threshold, 8.7 mrad together: over it), and a new draw in
-    the band at each pose."""
+    at the first, in two 0.25° steps (4.4 mrad, under motion_threshold and
+    the friction's re-draw; 8.7 mrad together: over both), and a new draw
+    in the band at each pose."""
     rng = np.random.default_rng(seed)
     degrees = [(45, 45)] * 3 + [(45.25, 45), (45.5, 45)]
     degrees += [(30, 60)] * 4 + [(60, 10)] * 4
@@ -567,8 +567,9 @@ def test_friction_zero_is_a_plain_kalman_filter(paper_arm):
 
 def test_consider_update_is_the_schmidt_kalman_filter(paper_arm):
     # With the band declared the step equals the Schmidt–Kalman equations
-    # in numpy: C kept through the 0.5° nudge (< 0.02 rad), zeroed at each
-    # new pose; a flagged sample in between changes none of it.
+    # in numpy: C kept through the nudge's first 0.25° (< 6 mrad), zeroed
+    # once it adds up past the threshold and at each new pose; a flagged
+    # sample in between changes none of it.
     t, q, tau = pose_tour(paper_arm, seed=2)
     est = OnlineEstimator(paper_arm, with_friction(paper_arm), noise_std=NOISE)
     reference = numpy_filter(paper_arm, est.params, zip(t, q, tau, strict=True))
@@ -588,8 +589,9 @@ def test_consider_update_is_the_schmidt_kalman_filter(paper_arm):
         assert est.update(t[k], q[k], tau[k]).events == ()
         state = est.state
         _assert_filter_state(state, st, paper_arm.nq, x, cov, cross, q_ref)
-    assert np.abs(reference[4][2]).max() > 1e-4  # the nudge kept C
-    np.testing.assert_array_equal(reference[4][3], q[0])
+    assert np.abs(reference[3][2]).max() > 1e-4  # the first step kept C
+    np.testing.assert_array_equal(reference[3][3], q[0])
+    np.testing.assert_array_equal(reference[4][3], q[4])  # a motion: re-drawn
 
 
 def test_friction_bias_is_covered_at_one_pose(paper_arm):
