@@ -38,7 +38,7 @@ class BatchEstimator:
 
     The residual of sample k, joint j is ``r = cal(τ_reading) − τ_arm − Y π(θ)``
     (m ≥ 0, c inside a box). Its noise model is white noise plus a friction
-    bias that a servo holds over a whole static pose (``friction²/3``, a
+    bias that a servo holds while its joint holds still (``friction²/3``, a
     uniform bounded bias, shared by the segment's samples, see
     :func:`~estimator.segments.friction_segments`): the fit minimises
     ``rᵀ Σ⁻¹ r`` for that covariance. Where the UAV shakes
@@ -63,8 +63,9 @@ class BatchEstimator:
         calibration: Joint name → ServoCalibration (or a CalibrationResult);
             missing joints are uncalibrated.
         noise_std: Torque noise per joint [N·m] (scalar or (nq,)); ``None``
-            estimates it from the residuals' scatter within static poses. A
-            calibration's friction band enters as the bias held per pose.
+            estimates it from the residuals' scatter within friction
+            segments. A calibration's friction band enters as the bias held
+            per segment.
         com_bounds: ((lo, hi) × 3) box for c in the tool frame [m]; the
             default is a 15 cm reach around the grasp point. ``lo == hi``
             fixes that component (known, e.g. an object centred on the grasp
@@ -78,7 +79,9 @@ class BatchEstimator:
             The readings are then regressors themselves: they are held at
             their rest windows' means with the arm model (regressed sample
             by sample, a hunting servo's jitter would shrink the gain), and
-            their jitter within those windows is the least white noise. With
+            their jitter within those windows is the least white noise (a
+            shaking UAV's samples are windows of one: there the readings
+            are regressed sample by sample, as before). With
             one unknown load the arm's own torque varies with the pose
             almost as the payload's does, so gain and mass trade off: expect
             a wide σ and no valid estimate unless several loads or poses far
@@ -156,8 +159,8 @@ class BatchEstimator:
                 needed, int(usable.sum()), f"{int((~usable).sum())} saturated samples"
             )
         used = recording.select(usable)
-        # friction holds each static pose at one draw in its band: a bias
-        # shared by the pose's samples (generalised least squares over poses)
+        # friction holds each segment (the joints still) at one draw in its
+        # band: a bias shared by its samples (least squares over segments)
         labels = friction_segments(used)
         data = regression_data(self.arm, used)
         cals = self.calibrations
@@ -165,9 +168,9 @@ class BatchEstimator:
         # when it is a regressor (fit_calibration), whose jitter is then the
         # white noise: each window's mean stands for its samples (σ²/n)
         windows = rest_windows(used.q, used.v, labels)
-        floor = 0.0  # a least white variance per joint [N²·m²]
+        jitter = 0.0  # the readings' scatter within windows [reading units²]
         if self.fit_calibration:
-            floor = within_variance(data.calibrated(cals), windows)
+            jitter = within_variance(self._signed_readings(data), windows)
         data = hold_static_poses(data, windows, readings=self.fit_calibration)
         held = held_variance(self.calibrations, data.side_unknown, labels)
         reading_cal = data.calibrated(cals)
@@ -185,7 +188,10 @@ class BatchEstimator:
 
         # unknown noise: start from equal weights, then learn it from the
         # residuals; held readings (fit_calibration) have no scatter within a
-        # rest window, where their noise is their jitter
+        # rest window, where their noise is their jitter at the gain fitted
+        def floor(x):  # a least white variance per joint [N²·m²]
+            return x[4 : 4 + self.arm.nq] ** 2 * jitter if self.fit_calibration else 0.0
+
         learn = self.noise_std is None
         variance = np.ones(self.arm.nq) if learn else self.noise_std**2
         weights = np.ones_like(target)
@@ -199,7 +205,7 @@ class BatchEstimator:
             starts = [x]
             if learn:
                 variance = np.maximum(
-                    white_variance(residual, target, labels, held), floor
+                    white_variance(residual, target, labels, held), floor(x)
                 )
         if self.loss == "huber":
             for _ in range(10):
@@ -209,7 +215,7 @@ class BatchEstimator:
                     within = residual - segment_means(residual, labels)
                     mad = 1.4826 * np.median(np.abs(within), axis=0)
                     variance = np.maximum(
-                        mad**2, np.maximum(variance_floor(target), floor)
+                        mad**2, np.maximum(variance_floor(target), floor(x))
                     )
                 scaled = np.abs(residual) / np.sqrt(variance + held[labels])
                 previous = weights
@@ -225,13 +231,17 @@ class BatchEstimator:
         rows_seen = (windows.max() + 1) * self.arm.nq if self.fit_calibration else None
         return self._estimate(x, status, data, residual, noise, usable, rows, rows_seen)
 
+    def _signed_readings(self, data) -> np.ndarray:
+        """``dir·reading − be·v`` (N, nq) [reading units]: what the gain scales."""
+        direction = np.array([cal.direction for cal in self.calibrations])
+        back_emf = np.array([cal.damping / cal.gain for cal in self.calibrations])
+        return data.reading * direction - back_emf * data.velocity
+
     def _calibration_rows(self, data) -> np.ndarray:
         """∂(residual)/∂(gain, offset) per sample: (N, nq, 2 nq)."""
         nq = self.arm.nq
-        direction = np.array([cal.direction for cal in self.calibrations])
-        back_emf = np.array([cal.damping / cal.gain for cal in self.calibrations])
         eye = np.broadcast_to(np.eye(nq), (len(data.reading), nq, nq))
-        signed = data.reading * direction - back_emf * data.velocity
+        signed = self._signed_readings(data)
         return np.concatenate([-signed[:, :, None] * eye, -eye], axis=2)
 
     @staticmethod

@@ -275,6 +275,27 @@ def test_fit_calibration_recovers_the_gain_with_a_known_centre_of_mass(arm):
     assert abs(est.mass - 0.2) < 4 * est.mass_std
 
 
+def test_fit_calibration_learns_its_noise_at_the_gain_it_fits(arm):
+    # the readings' jitter (5e-4 in reading units, gain 2: 1e-3 N·m) is the
+    # noise, whatever gain the fit starts from; with one residual per held
+    # window, χ²/dof averages 1 (20 fits: its mean's spread is ~0.13)
+    from dynamics import ServoCalibration
+
+    def fit(gain, seed):
+        start = {n: ServoCalibration(gain=gain, direction=-1) for n in arm.joint_names}
+        estimator = BatchEstimator(
+            arm, start, fit_calibration=True, com_bounds=((0, 0),) * 3
+        )
+        return estimator.fit(_geared_run(arm, Payload(0.2), seed=seed))
+
+    low, high = fit(1.0, 3), fit(4.0, 3)
+    assert high.mass_std == pytest.approx(low.mass_std, rel=1e-6)
+    # ~170 samples' scatter per joint: σ within ±25 % (over 4 of its spreads)
+    np.testing.assert_allclose(low.extras["noise_std"], 1e-3, rtol=0.25)
+    chi2 = [fit(1.0, seed).extras["chi2_per_dof"] for seed in range(20)]
+    assert 0.5 < np.mean(chi2) < 1.5
+
+
 def test_fit_calibration_with_a_free_centre_of_mass_is_not_trusted(arm):
     # gain, mass and offset along the link trade off across these poses: the
     # fit's std says so (0.22 kg), it covers the truth, and the fit must not
