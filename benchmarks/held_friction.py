@@ -32,23 +32,11 @@ from dynamics import ArmModel
 from estimator.payload_model import calibration_list, regression_data
 
 
-def _through(calibrations, data) -> np.ndarray:
-    """Readings through ``calibrations``, direction term and back-EMF out [N·m]."""
-    return np.column_stack(
-        [
-            c.load_torque(
-                data.reading[:, j], data.friction_side[:, j], data.velocity[:, j]
-            )
-            for j, c in enumerate(calibrations)
-        ]
-    )
-
-
 def stage_rows(arm, rec, exact, fitted):
     """(mass [kg], ticks, d, held [N·m], left [N·m]) per stage of ``rec``."""
     data = regression_data(arm, rec)
     truth = np.asarray(rec.truth["tau"])
-    held, left = _through(exact, data) - truth, _through(fitted, data) - truth
+    held, left = data.calibrated(exact) - truth, data.calibrated(fitted) - truth
     stages = np.asarray(rec.truth["stage"])
     rows = []
     for k in np.unique(stages):

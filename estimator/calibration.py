@@ -144,7 +144,8 @@ def calibrate(
 ) -> CalibrationResult:
     """Fit each joint's gain, offset, direction and friction band.
 
-    The data are cut into static segments (one pose, one load, one run). On
+    The data are cut into static segments (one load, one run, the joints
+    still: :func:`~estimator.segments.static_segments`). On
     each, the model's torque (arm plus the known payload, exactly) and the
     mean servo reading are compared, and ``τ_model ≈ direction·gain·reading
     + offset − coulomb·d`` is fitted over the segments, d the sign of the

@@ -62,11 +62,11 @@ class OnlineTuning:
             far has slipped, and where it sticks again its gear holds
             whatever the new pose needs, so the friction re-seats exactly
             where the direction term sees a motion. An encoder flickering by
-            a tick at rest stays one draw. (A larger threshold keeps a
-            joint's creep into its pose, the sag after a grasp, in one draw
-            with the pose it comes to rest at: its lagging readings then
-            hold the estimate back for a second at the paper's POS(0, 90)
-            and POS(45, 45) with 138 g.) The batch fit's friction segments
+            a tick at rest stays one draw. (With 0.02 rad, a joint's creep
+            into its pose, the sag after a grasp, shared one draw with the
+            pose it came to rest at, and its lagging readings held the
+            estimate back for a second at the paper's POS(45, 45) with
+            138 g.) The batch fit's friction segments
             use the same travel (:func:`~estimator.segments.friction_segments`).
         motion_threshold: How far [rad] a joint must move from where its
             last motion direction was set to count as a new motion, setting

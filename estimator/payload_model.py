@@ -154,7 +154,8 @@ def hold_static_poses(
     In a window of several samples (the arm at rest,
     :func:`~estimator.segments.rest_windows`) the regressor and the arm's
     torque are replaced by their means; the
-    readings keep their jitter (the noise). At rest the joints sit within a
+    readings keep their jitter (the noise; not with ``readings``, below). At
+    rest the joints sit within a
     tick or two: what varies from sample to sample is the encoder flickering
     across a tick edge and the derivative noise of Present Speed, and the
     reading jumps with that flicker (an AX-18A's punch) — controller

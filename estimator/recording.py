@@ -304,6 +304,10 @@ class Recording:
 
         The ``dropped`` report of :meth:`from_raw` is written as three
         columns (index, field, reason) and read back as it was.
+
+        Raises:
+            BadShape: Another ``raw`` entry holds Python objects, which the
+                file could not give back (nothing is written).
         """
         arrays = {
             "t": self.t,
@@ -323,6 +327,8 @@ class Recording:
                 arrays["dropped_index"] = rows[:, 0].astype(int)
                 arrays["dropped_field"] = rows[:, 1].astype(str)
                 arrays["dropped_reason"] = rows[:, 2].astype(str)
+            elif value.dtype == object:  # np.load could not read it back
+                raise BadShape(f"raw[{key!r}]", value.shape, "a numeric array")
             else:
                 arrays[f"raw_{key}"] = value
         np.savez_compressed(path, format=np.array("skyscale-recording-1"), **arrays)

@@ -105,11 +105,14 @@ def friction_segments(recording) -> np.ndarray:
     from where it began (:func:`static_segments` at that resolution: a joint
     that moved slipped, and re-seats where it sticks again; the travel the
     direction term counts as a motion, the online filter's re-draw). A
-    servo hunting by a tick around its goal stays one segment. A shaking
-    UAV re-seats the gears all
-    the time (the dither that lets slow up-and-down motion average friction
-    out): every such sample (:func:`shaking_samples`) is a segment of its own,
-    and the still samples after it start a new one.
+    servo hunting by a tick around its goal stays one segment; one hunting
+    across three ticks (two from where the segment began: 10 mrad on an
+    AX-18A) re-seats by this rule, its friction then counted as several
+    draws where it may be one (the simulated servos hunt across two). A
+    shaking UAV re-seats the gears all the time (the dither that lets slow
+    up-and-down motion average friction out): every such sample
+    (:func:`shaking_samples`) is a segment of its own, and the still samples
+    after it start a new one.
     """
     shaking = shaking_samples(recording)
     q = np.asarray(recording.q)

@@ -258,3 +258,12 @@ def test_a_saved_recording_keeps_its_drop_report(tmp_path):
     clean = Recording.from_raw(t, SERVOS, ticks, load=load, on_bad="drop")
     clean.save(tmp_path / "clean.npz")
     assert Recording.load(tmp_path / "clean.npz").raw["dropped"].shape == (0, 3)
+
+
+def test_a_raw_column_of_python_objects_is_refused_not_dropped(tmp_path):
+    t, ticks, load = _raw(3)
+    rec = Recording.from_raw(t, SERVOS, ticks, load=load)
+    odd = Recording(rec.t, rec.q, rec.tau, raw={"note": np.array(["a", None, 1])})
+    with pytest.raises(BadShape, match="note"):
+        odd.save(tmp_path / "odd.npz")
+    assert not (tmp_path / "odd.npz").exists()
