@@ -65,19 +65,24 @@ def decode_readings(
     dropped = []
 
     def column(convert, name, *columns):
-        """``convert(*columns)`` for all samples at once; only if that fails,
-        sample by sample (the samples already bad left out)."""
-        try:
-            return convert(*columns)
-        except DynamicsError:
-            out = np.full(n, np.nan)
-            for k in np.flatnonzero(~bad):
-                try:
-                    out[k] = convert(*(c[k] for c in columns))
-                except DynamicsError as exc:
-                    dropped.append((int(k), name, str(exc)))
-                    bad[k] = True
+        """``convert(*columns)`` over the samples not yet bad, at once; only if
+        that fails, sample by sample (NaN where a sample is bad)."""
+        ok = ~bad
+        out = np.full(n, np.nan)
+        if not ok.any():
             return out
+        try:
+            out[ok] = convert(*(c[ok] for c in columns))
+            return out
+        except DynamicsError:
+            pass
+        for k in np.flatnonzero(ok):
+            try:
+                out[k] = convert(*(c[k] for c in columns))
+            except DynamicsError as exc:
+                dropped.append((int(k), name, str(exc)))
+                bad[k] = True
+        return out
 
     for j, servo in enumerate(servos):
         q[:, j] = column(servo.ticks_to_rad, f"position_ticks[{j}]", ticks[:, j])
