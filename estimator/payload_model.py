@@ -119,18 +119,19 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     regressor = np.empty((n, arm.nq, 10))
     arm_torque = np.empty((n, arm.nq))
     # building a BaseMotion (its checks, its rotation) costs twice the model
-    # call: samples with the same motion (a hovering UAV's, all) share one
-    motions: dict[bytes, object] = {}
-    base = recording.base
+    # call: a sample whose motion is the previous sample's (a hovering UAV's,
+    # all of them) reuses it
+    base, motion = recording.base, None
     for k in range(n):
-        key = b"" if base is None else base[k].tobytes()
-        if key not in motions:
-            motions[key] = recording.base_motion(k)
+        if motion is None or (
+            base is not None and not np.array_equal(base[k], base[k - 1])
+        ):
+            motion = recording.base_motion(k)
         args = (
             recording.q[k],
             recording.velocity(k),
             recording.acceleration(k),
-            motions[key],
+            motion,
         )
         arm_torque[k], regressor[k] = arm.torques_and_regressor(*args)
     # the side the friction acts on: against a sliding joint's velocity, or
@@ -161,8 +162,10 @@ def hold_static_poses(
     reading jumps with that flicker (an AX-18A's punch) — controller
     behaviour, not load. Regressing the reading's jitter on the model's
     (errors in variables) puts a spurious slope into the mass: at no load
-    about 13 g on the paper's POS(45, 45), against 1 g held. A moving arm
-    ends a window at once, so its motion is modelled sample by sample.
+    about 13 g on the paper's POS(45, 45), against 1 g held. A joint turning
+    faster than ``REST_SPEED`` starts a new window at that sample (as the
+    online filter restarts its mean), so a moving arm is modelled sample by
+    sample, its last fast sample averaged with the rest that follows.
 
     The model's outputs are averaged, not its inputs: the model is linear in
     π, so exact readings and the held model agree exactly in each window's
