@@ -313,7 +313,7 @@ class BatchEstimator:
             mask_all[1:4] = False  # no mass, no centre of mass
         mask = mask_all[:4] | fixed[:4]
         # the information of the generalised least squares, friction held per
-        # pose included; marginal, not conditional: the pseudo-inverse over
+        # segment included; marginal, not conditional: the pseudo-inverse over
         # every column the data touch, read off where they determine a value
         info, _ = gls_normal_equations(
             sens, np.zeros(sens.shape[:2]), *noise.gls_terms()

@@ -123,7 +123,8 @@ STATE_BLOCKS = (
     (
         "rest_kinematics",
         "3·nq",
-        "mean q [rad], v [rad/s], a [rad/s²] of each joint since it last moved",
+        "mean q [rad], v [rad/s], a [rad/s²] of each joint since its mean "
+        "restarted (q: a motion; all three: turning fast or a re-draw)",
     ),
     ("rest_samples", "3·nq", "samples in each entry's rest_kinematics mean"),
 )

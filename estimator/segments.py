@@ -32,21 +32,19 @@ REST_SPEED = 0.1
 POSE_RESOLUTION = 0.02
 
 
-def static_segments(
-    q: np.ndarray, *keys: np.ndarray, resolution: float = MOTION_THRESHOLD
-) -> np.ndarray:
+def static_segments(q: np.ndarray, *keys: np.ndarray) -> np.ndarray:
     """A label per sample (N,): a new one whenever a joint moves.
 
     Samples are taken in order; a segment ends when any joint is more than
-    ``resolution`` [rad] from where the segment began, or any of ``keys``
-    (e.g. the known load, the run) changes. The default resolution is the
-    travel that counts as a motion (:data:`~estimator.motion.MOTION_THRESHOLD`):
-    over such a segment a servo's gear friction stays put.
+    :data:`~estimator.motion.MOTION_THRESHOLD` [rad] from where the segment
+    began (the travel that counts as a motion: over a segment a servo's gear
+    friction stays put), or any of ``keys`` (e.g. the known load, the run)
+    changes.
     """
     labels = np.zeros(len(q), dtype=int)
     start = 0
     for k in range(1, len(q)):
-        moved = np.abs(q[k] - q[start]).max() > resolution
+        moved = np.abs(q[k] - q[start]).max() > MOTION_THRESHOLD
         if moved or any(key[k] != key[k - 1] for key in keys):
             start = k
             labels[k] = labels[k - 1] + 1
@@ -112,7 +110,8 @@ def friction_segments(recording) -> np.ndarray:
     shaking UAV re-seats the gears all the time (the dither that lets slow
     up-and-down motion average friction out): every such sample
     (:func:`shaking_samples`) is a segment of its own, and the still samples
-    after it start a new one.
+    after it start a new one (their travel counted from the last shaking
+    sample's angles, where the online filter sets its reference too).
     """
     shaking = shaking_samples(recording)
     q = np.asarray(recording.q)
@@ -185,9 +184,9 @@ def gls_chi2(residual, weights, white, held, labels) -> float:
 def gls_normal_equations(design, target, weights, white, held, labels):
     """Normal equations of least squares with a bias held per segment.
 
-    Per joint j the residuals of one static segment g share a bias of
-    variance ``held_j`` (friction stuck somewhere in its band) on top of
-    white noise of variance ``white_j``: covariance ``white·1 + held·11ᵀ``.
+    Per joint j the residuals of one segment g share a bias of variance
+    ``held_gj`` (friction stuck somewhere in its band) on top of white noise
+    of variance ``white_j``: covariance ``white·1 + held·11ᵀ``.
     Its inverse splits each segment into the scatter around the segment's
     mean (weight 1/white) and the mean itself (weight n/(white + n·held)),
     so nothing here cancels numerically.
@@ -196,7 +195,7 @@ def gls_normal_equations(design, target, weights, white, held, labels):
         design: (N, nq, p) rows. target: (N, nq). weights: (N, nq) per-sample
             multipliers (robust loss). white: (nq,) [N²·m²]. held: (nq,)
             or per segment (G, nq) [N²·m²].
-        labels: (N,) segment of each sample (:func:`static_segments`).
+        labels: (N,) segment of each sample (:func:`friction_segments`).
 
     Returns:
         (p, p) matrix and (p,) vector: ``H`` and ``g`` of ``½ zᵀHz − gᵀz``.
