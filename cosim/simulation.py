@@ -5,6 +5,7 @@ from __future__ import annotations
 import bisect
 from collections import deque
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,6 +21,24 @@ from .servo_model import ServoController, ServoModel, paper_servos
 
 #: Simulation step [s]: the servos' control loop and the integrator.
 STEP = 0.002
+
+
+class _Step(NamedTuple):
+    """One simulation step, kept for the reads' jitter and latency."""
+
+    t: float  # [s]
+    ticks: np.ndarray  # encoder (nq,)
+    duty: np.ndarray  # controller output (nq,) [register units]
+    speed: np.ndarray  # joint speed after the step (nq,) [rad/s]
+    tau: np.ndarray  # true joint torque (nq,) [N·m]
+    q: np.ndarray  # true joint angles (nq,) [rad]
+    stuck: np.ndarray  # friction holds the joint (nq,) bool
+    base: BaseState  # the UAV's motion
+
+
+#: What a read takes from the step it samples: the registers after the
+#: servo's latency, the truth without it.
+_REGISTERS, _TRUTH = ("ticks", "duty", "speed"), ("tau", "q", "stuck")
 
 
 def _with_rotor_inertia(arm: ArmModel, servos: Sequence[ServoModel]) -> ArmModel:
@@ -121,8 +140,7 @@ def simulate(
             float(jitter.max()),
             f"must be below the read period {1.0 / scenario.rate} s",
         )
-    # (t, ticks, duty, speed, truth τ, q, stuck, base) of the last steps, for
-    # the readings' jitter and latency
+    # the last steps (_Step), for the readings' jitter and latency
     history: deque = deque(
         maxlen=int(np.ceil((latency.max() + jitter.max()) / step)) + 2
     )
@@ -139,9 +157,7 @@ def simulate(
         size=(n_reads, arm.nq)
     )
     due_at = sampled.max(axis=1)  # the step at which every servo has answered
-    # the history's columns after t, in order, then what is recorded per read
-    keys = ("ticks", "duty", "speed", "tau", "q", "stuck", "base", "stage")
-    rows = {key: [] for key in keys}
+    rows = {key: [] for key in (*_REGISTERS, *_TRUTH, "base", "stage")}
     q = scenario.start_pose()
     v = np.zeros(arm.nq)
     stage_index = -1
@@ -168,23 +184,25 @@ def simulate(
             mass, rhs + motor - viscous * v, v, step, coulomb, stiction
         )
         history.append(
-            (t, ticks, duty, v_next, motor + friction - viscous * v, q, held, base)
+            _Step(t, ticks, duty, v_next, motor + friction - viscous * v, q, held, base)
         )
         while next_read < n_reads and t + 1e-12 >= due_at[next_read]:
             # per joint the newest step at its sampling time: its registers
             # less its latency, the truth without (the oldest kept until then)
-            times = np.array([entry[0] for entry in history])
+            times = np.array([entry.t for entry in history])
             now = sampled[next_read]
-            for lag, columns in ((latency, (1, 2, 3)), (np.zeros(arm.nq), (4, 5, 6))):
+            for lag, names in ((latency, _REGISTERS), (np.zeros(arm.nq), _TRUTH)):
                 due = (times[:, None] <= (now - lag)[None, :] + 1e-12).sum(axis=0)
                 pick = np.maximum(due - 1, 0)
-                for column in columns:
-                    rows[keys[column - 1]].append(
-                        np.array([history[p][column][j] for j, p in enumerate(pick)])
+                for name in names:
+                    rows[name].append(
+                        np.array(
+                            [getattr(history[p], name)[j] for j, p in enumerate(pick)]
+                        )
                     )
             # the UAV's motion at the read's time stamp (its IMU is not the bus)
             at = int((times <= read_times[next_read] + 1e-12).sum()) - 1
-            rows["base"].append(history[max(at, 0)][7].motion_vector())
+            rows["base"].append(history[max(at, 0)].base.motion_vector())
             rows["stage"].append(bisect.bisect_right(ends, read_times[next_read]))
             next_read += 1
         q = q + step * v_next
