@@ -61,8 +61,8 @@ class BaseOscillation:
                     "base.direction", direction, f"must be one of {sorted(DIRECTIONS)}"
                 )
             direction = DIRECTIONS[direction]
-        vec = np.asarray(direction, dtype=float)
-        if vec.shape != (3,) or not np.isfinite(vec).all() or not vec.any():
+        vec = np.array(numbers(direction, "base.direction", 3))
+        if not vec.any():
             raise ScenarioError("base.direction", self.direction, "not a 3-vector")
         object.__setattr__(self, "direction", tuple(vec / np.linalg.norm(vec)))
         object.__setattr__(

@@ -15,11 +15,16 @@ def renamed(prefix: str = "", names: Mapping[str, str] | None = None) -> Iterato
     """Re-raise a ScenarioError with ``prefix`` and a field renamed by ``names``.
 
     The dataclasses name fields as they know them; callers know the full path.
+    A name renames its elements too (``base.direction[1]``).
     """
     try:
         yield
     except ScenarioError as exc:
-        field = (names or {}).get(exc.field, exc.field)
+        field = exc.field
+        for old, new in (names or {}).items():
+            if field == old or field.startswith(old + "["):
+                field = new + field[len(old) :]
+                break
         raise ScenarioError(prefix + field, exc.value, exc.reason) from exc
 
 

@@ -48,7 +48,7 @@ import yaml
 
 from .exceptions import ScenarioError
 from .scenario import DIRECTIONS, BaseOscillation, BaseTilt, Scenario, Stage
-from .scenario_fields import numbers, renamed
+from .scenario_fields import renamed
 from .scenario_fields import text as as_text
 
 
@@ -95,8 +95,6 @@ def _base(data: object, path: str) -> BaseOscillation | BaseTilt | None:
         with renamed(f"{path}.", {f"base.{k}": k for k in _TILT}):
             return BaseTilt(**kw)
     kw = _fields(spec, path, _OSCILLATION)
-    if not isinstance(kw["direction"], str):
-        kw["direction"] = numbers(kw["direction"], f"{path}.direction", 3)
     # the dataclass says "base.amplitude"; here it lives under base.oscillation
     with renamed(f"{path}.", {f"base.{k}": k for k in _OSCILLATION}):
         return BaseOscillation(**kw)

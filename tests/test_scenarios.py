@@ -173,6 +173,8 @@ def test_series_errors_name_the_field(call, field, value):
         (lambda: Stage("s", 1.0, (0, True)), "pose_deg[1]", True),
         (lambda: BaseTilt(pitch=float("nan")), "base.pitch", ANY),
         (lambda: BaseOscillation("vertical", 0.05, 2.0, roll="x"), "base.roll", "x"),
+        (lambda: BaseOscillation(("1", 0, 0)), "base.direction[0]", "1"),
+        (lambda: BaseOscillation((0, True, 0)), "base.direction[1]", True),
         (
             lambda: Scenario("s", (Stage("s", 1.0, (0, 0)),), start_pose_deg=(0, "x")),
             "start_pose_deg[1]",
@@ -222,6 +224,13 @@ def _set(data: dict, path: list, value) -> None:
     for key in path[:-1]:
         data = data[key]
     data[path[-1]] = value
+
+
+def test_a_bad_element_of_a_direction_names_its_full_path():
+    # the dataclass names it base.direction[1]; the file knows where it is
+    data = example()
+    _set(data, ["stages", 1, "base", "oscillation", "direction"], [0, "z", 1])
+    assert_error(lambda: scenario_from_dict(data), f"{OSC}.direction[1]", "z")
 
 
 @pytest.mark.parametrize(
