@@ -70,9 +70,10 @@ class ServoModel:
         load_noise: Std of the Present Load reading [register units].
         latency: Age of a reading when it reaches the bus [s].
         read_jitter: When, after its nominal time, a read samples the servo
-            [s]: uniform in [0, read_jitter), independently per read, below
-            the read period (assumed 4 ms: the USB-serial adapter's 1 ms
-            latency timer and the host's scheduling). The bus runs on the
+            [s]: uniform in [0, read_jitter), independently per read; it must
+            stay below the read period 1/rate. Default 4 ms (assumed: the
+            USB-serial adapter's 1 ms latency timer and the host's
+            scheduling). The bus runs on the
             host's clock, not the servo's control loop, so a read meets the
             controller at a random phase of its loop; reads locked to the
             loop would see a limit cycle at the loop's rate at one phase
@@ -114,7 +115,7 @@ class ServoModel:
             raise ScenarioError(
                 "servo.controller", self.controller, "'pid' or 'compliance'"
             )
-        for attr in ("torque_gain", "voltage", "no_load_speed", "compliance_slope"):
+        for attr in ("torque_gain", "no_load_speed", "compliance_slope"):
             value = getattr(self, attr)
             if not np.isfinite(value) or value <= 0:
                 raise ScenarioError(f"servo.{attr}", value, "must be > 0")
