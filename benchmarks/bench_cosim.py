@@ -72,17 +72,17 @@ def frictionless_efficiency(arm, runs: int) -> dict[str, tuple[float, float]]:
     stages = tuple(Stage(f"{p}", 3.0, p, 0.273) for p in poses)
     scenario = Scenario("frictionless", stages)
     out = {}
-    for jitter in (0.0, None):
+    for locked in (True, False):
         servos = tuple(s.without_friction() for s in paper_servos())
-        if jitter is not None:
-            servos = tuple(replace(s, read_jitter=jitter) for s in servos)
+        if locked:
+            servos = tuple(replace(s, read_jitter=0.0) for s in servos)
         # the servos' exact calibration, so that what is measured is the estimator
         cal = {
             name: s.exact_calibration()
             for name, s in zip(arm.joint_names, servos, strict=True)
         }
         noise = measurement_noise(servos)
-        fits = {"bound's noise": noise} if jitter is not None else {}
+        fits = {"bound's noise": noise} if locked else {}
         fits["noise learned"] = None
         masses = {label: [] for label in fits}
         learned, parts = [], []
@@ -95,17 +95,18 @@ def frictionless_efficiency(arm, runs: int) -> dict[str, tuple[float, float]]:
                 masses[label].append(estimate.mass)
                 if given is None:
                     learned.append(estimate.extras["noise_std"])
-        reads = "locked reads" if jitter is not None else "random-phase reads"
-        for label, m in masses.items():
-            given = noise if jitter is not None else np.median(learned, axis=0)
-            bound = float(
-                np.median(
-                    [
-                        np.sqrt(cramer_rao_bound(arm, p, given, Payload(0.273))[0, 0])
-                        for p in parts
-                    ]
-                )
+        # one bound per pass: the sensor noise, or the noise the fit learned
+        given = noise if locked else np.median(learned, axis=0)
+        bound = float(
+            np.median(
+                [
+                    np.sqrt(cramer_rao_bound(arm, p, given, Payload(0.273))[0, 0])
+                    for p in parts
+                ]
             )
+        )
+        reads = "locked reads" if locked else "random-phase reads"
+        for label, m in masses.items():
             out[f"{reads}, {label}"] = (float(np.std(m, ddof=1) / bound), bound)
     return out
 

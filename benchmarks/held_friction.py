@@ -52,12 +52,13 @@ def main() -> None:
     arm = ArmModel.from_urdf()
     servos = paper_servos()
     exact = [s.exact_calibration() for s in servos]
-    fitted = calibration_list(arm, fit_calibration(arm, servos))
+    calibration = calibration_runs(arm, servos)
+    fitted = calibration_list(arm, fit_calibration(arm, servos, runs=calibration))
     print(
         f"{'run':14s} {'load':>5s}  {'ticks':>5s}  {'d':>10s}  "
         f"{'held [mN·m]':>13s}  {'left [mN·m]':>13s}"
     )
-    runs = [(f"cal {i}", r) for i, r in enumerate(calibration_runs(arm, servos))]
+    runs = [(f"cal {i}", r) for i, r in enumerate(calibration)]
     for i, (name, scenario) in enumerate(paper_series().items()):
         if name.startswith("A"):
             rec = simulate(scenario, arm, seed=i)

@@ -94,16 +94,19 @@ def calibration_runs(arm: ArmModel, servos, seed: int = 1000, stage_duration=5.0
     return runs
 
 
-def fit_calibration(arm: ArmModel, servos=None, seed: int = 1000) -> CalibrationResult:
+def fit_calibration(
+    arm: ArmModel, servos=None, seed: int = 1000, runs=None
+) -> CalibrationResult:
     """The servo calibration skyscale's estimators use in the evaluation.
 
-    Fitted on :func:`calibration_runs`; each joint's back-EMF damping comes
-    from its servo's datasheet (``calibrate(..., servos=...)``), as a user
-    who knows which servos they bolted on would give it.
+    Fitted on :func:`calibration_runs` (``runs``: those, if already
+    simulated with these servos and seed); each joint's back-EMF damping
+    comes from its servo's datasheet (``calibrate(..., servos=...)``), as a
+    user who knows which servos they bolted on would give it.
     """
     servos = paper_servos() if servos is None else servos
-    specs = [s.spec for s in servos]
-    return calibrate(arm, calibration_runs(arm, servos, seed), servos=specs)
+    runs = calibration_runs(arm, servos, seed) if runs is None else runs
+    return calibrate(arm, runs, servos=[s.spec for s in servos])
 
 
 def settled(scenario: Scenario, rec: Recording, skip: float, stage=None) -> np.ndarray:
