@@ -198,6 +198,14 @@ def test_online_follows_an_arm_moving_inside_one_friction_draw(paper_arm, hz):
     assert run[-1].n_rejected <= 0.03 * len(t)  # the χ² gate's share, and a few
     assert np.mean([e.valid for e in run]) > 0.95
     assert abs(run[-1].mass - PAYLOAD.mass) <= 2 * run[-1].mass_std
+    # one draw all along: every accepted sample is in it (a change or a
+    # re-draw would restart the count)
+    from estimator.online_layout import state_layout
+
+    st = state_layout(paper_arm.nq)
+    state = estimator.state
+    assert state[st.n_changes] == 0
+    assert state[st.draw_samples] == state[st.n_accepted]
 
 
 @pytest.mark.parametrize("speed", [0.02, 0.05])
@@ -217,7 +225,7 @@ def test_online_follows_a_slow_creep(paper_arm, speed):
         ]
     )
     band = {n: ServoCalibration(friction=0.02) for n in paper_arm.joint_names}
-    tuning = {"prior_std": CENTRED_PRIOR}
+    tuning = {"prior_std": CENTRED_PRIOR, "friction_decorrelation": 0.02}
     run = OnlineEstimator(paper_arm, band, noise_std=0.005, **tuning).run(
         Recording(t, q, tau, v=v, a=a)
     )
@@ -257,7 +265,7 @@ def test_online_rest_means_restart_as_documented(paper_arm):
 
     rng = np.random.default_rng(11)
     n, nq = 400, paper_arm.nq
-    est = OnlineEstimator(paper_arm, noise_std=0.01)
+    est = OnlineEstimator(paper_arm, noise_std=0.01, friction_decorrelation=0.02)
     lay, st = param_layout(nq), state_layout(nq)
     threshold = est.params[lay.motion_threshold]
     decorrelation = est.params[lay.friction_decorrelation]
@@ -266,30 +274,42 @@ def test_online_rest_means_restart_as_documented(paper_arm):
     q = np.radians([45.0, 45.0]) + np.cumsum(moves, axis=0) * 0.5
     v = rng.normal(0.0, 0.05, (n, nq)) * np.where(rng.random((n, nq)) < 0.1, 5, 1)
     a = rng.normal(0.0, 0.5, (n, nq))
+    shake = rng.random(n) < 0.05  # the UAV shakes: a re-draw
+    # by either criterion: an acceleration or a rate past its threshold
+    by_rate = rng.random(n) < 0.5
+    bases = [
+        BaseMotion(angular_velocity=(0.0, 0.0, 0.2))
+        if s and r
+        else BaseMotion(linear_acceleration=(0.0, 0.0, 1.0 if s else 0.0))
+        for s, r in zip(shake, by_rate, strict=True)
+    ]
     count, mean = np.zeros(3 * nq), np.zeros(3 * nq)
     q_last = q_ref = None
     for k in range(n):
-        tau = paper_arm.joint_torques(q[k], v[k], a[k], payload=PAYLOAD)
+        tau = paper_arm.joint_torques(q[k], v[k], a[k], base=bases[k], payload=PAYLOAD)
         if k % 37 == 5:  # flagged: the state stays
             before = est.state
-            est.update(k * 0.02, q[k], [np.nan, 0.0], v=v[k], a=a[k])
+            est.update(k * 0.02, q[k], [np.nan, 0.0], v=v[k], a=a[k], base=bases[k])
             np.testing.assert_array_equal(
                 est.state[st.rest_kinematics], before[st.rest_kinematics]
             )
             continue
-        est.update(k * 0.02, q[k], tau, v=v[k], a=a[k])
+        est.update(k * 0.02, q[k], tau, v=v[k], a=a[k], base=bases[k])
         if q_last is None:
             q_last, q_ref, redraw, moving = q[k], q[k], True, np.zeros(nq, bool)
         else:
             moving = np.abs(q[k] - q_last) > threshold
             q_last = np.where(moving, q[k], q_last)
             redraw = bool((np.abs(q[k] - q_ref) > decorrelation).any())
+            redraw = redraw or bool(shake[k])
             q_ref = q[k] if redraw else q_ref
         rates = (np.abs(v[k]) > rest_speed) | redraw
         restart = np.r_[rates | moving, rates, rates]
         count = np.where(restart, 0, count)
         mean = mean + (np.r_[q[k], v[k], a[k]] - mean) / (count + 1)
-        count = count + 1
+        count = (count + 1) * (
+            not shake[k]
+        )  # what follows a shaking sample starts anew
         np.testing.assert_allclose(est.state[st.rest_kinematics], mean, atol=1e-12)
         np.testing.assert_array_equal(est.state[st.rest_samples], count)
 
@@ -317,18 +337,24 @@ def test_a_joint_that_moves_re_seats_its_gears(paper_arm):
     rec = static_recording(paper_arm, [(45, 45)], PAYLOAD, samples_per_pose=8)
     q = rec.q.copy()
     q[[1, 3], 1] += 0.005  # an AX-18A tick back and forth
-    q[5:, 0] += 0.007  # a creep past the threshold
+    q[4:, 0] += 0.004  # a creep in two steps, each under the threshold
+    q[5:, 0] += 0.004
     moved = Recording(rec.t, q, rec.tau)
     np.testing.assert_array_equal(friction_segments(moved), [0] * 5 + [1] * 3)
     assert OnlineTuning().friction_decorrelation == MOTION_THRESHOLD
 
 
-def test_a_shaking_uav_re_seats_the_gears_at_every_sample(paper_arm):
+@pytest.mark.parametrize("criterion", [0, 1])
+def test_a_shaking_uav_re_seats_the_gears_at_every_sample(paper_arm, criterion):
+    # either criterion shakes: the IMU's acceleration or its rate, each twice
+    # its threshold (a vertical acceleration, a yaw rate) at samples 3, 4
+    from dynamics.base_motion import ANGULAR_VELOCITY, LINEAR_ACCELERATION
     from estimator.segments import SHAKING, friction_segments
 
     rec = static_recording(paper_arm, [(45, 45)], PAYLOAD, samples_per_pose=8)
     base = np.tile(rec.base_vectors()[0], (8, 1))
-    base[3:5, 12] = 2 * SHAKING[0]  # vertical acceleration at samples 3, 4
+    block = (LINEAR_ACCELERATION, ANGULAR_VELOCITY)[criterion]
+    base[3:5, block.start + 2] = 2 * SHAKING[criterion]
     shaking = Recording(rec.t, rec.q, rec.tau, base=base)
     # each shaking sample its own segment; the still ones after start another
     np.testing.assert_array_equal(friction_segments(shaking), [0, 0, 0, 1, 2, 3, 3, 3])
@@ -392,6 +418,8 @@ def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
             rec
         )
         assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
+        # and absolutely, so that a σ grown wide cannot hide a bias: a sixth
+        # of the 13–19 g the direction term would add
         assert abs(fit.mass - PAYLOAD.mass) < 0.003
     # given the noise, the shaking samples' residuals (±coulomb) are what the
     # band says: χ²/dof 0.92 (with coulomb² left out of the band, ~75); the
