@@ -298,7 +298,7 @@ def test_fit_calibration_learns_its_noise_at_the_gain_it_fits(arm):
 
 def test_fit_calibration_with_a_free_centre_of_mass_is_not_trusted(arm):
     # gain, mass and offset along the link trade off across these poses: the
-    # fit's std says so (0.22 kg), it covers the truth, and the fit must not
+    # fit's std says so (0.58 kg), it covers the truth, and the fit must not
     # call that an estimate
     from dynamics import ServoCalibration
 

@@ -264,6 +264,7 @@ def test_a_gain_fitted_with_an_unknown_load_owns_up_to_its_trade_off(paper_arm):
     fit = BatchEstimator(
         paper_arm, start, fit_calibration=True, com_bounds=((0.0, 0.0),) * 3
     ).fit(rec.select(settled(scenario, rec, 2.0)))
+    # the gains and offsets off their box (m = 0 is an answer, not a bound hit)
     assert len(fit.extras["at_bounds"]) == 0
     assert abs(fit.mass - 0.2) < 3 * fit.mass_std
     assert not fit.valid
