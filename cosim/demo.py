@@ -17,11 +17,12 @@ import statistics
 import tempfile
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from dynamics import ArmModel
+from estimator import Recording
 
 from .evaluation import StageResult, estimate_runs, evaluate, fit_calibration
 from .figures import plot_run
@@ -218,6 +219,36 @@ def format_targets(results: list[StageResult]) -> str:
     )
 
 
+def evaluate_series(
+    arm: ArmModel,
+    servos,
+    calibration,
+    runs: dict[str, Scenario],
+    seed: int = 0,
+    progress: Callable[[str], object] = print,
+) -> Iterator[tuple[str, Scenario, Recording, tuple, list[StageResult]]]:
+    """Simulate and evaluate ``runs`` one by one, as the demo does.
+
+    Run i is simulated with seed ``seed + i``. Yields, per run, its name, its
+    scenario, the recording, :func:`~cosim.evaluation.estimate_runs` of it
+    and its :func:`~cosim.evaluation.evaluate` rows; ``progress`` is told
+    each run's simulation time.
+    """
+    for i, (name, scenario) in enumerate(runs.items()):
+        t0 = time.perf_counter()
+        rec = simulate(scenario, arm, servos, seed=seed + i)
+        progress(
+            f"[{i + 1}/{len(runs)}] {name}: simulated {scenario.duration:g} s "
+            f"in {time.perf_counter() - t0:.1f} s"
+        )
+        estimates = estimate_runs(rec, arm, calibration)
+        with warnings.catch_warnings():
+            # a stage the online filter gates throughout is NaN in the tables
+            warnings.simplefilter("ignore", RuntimeWarning)
+            results = evaluate(name, scenario, rec, arm, calibration, runs=estimates)
+        yield name, scenario, rec, estimates, results
+
+
 def run_demo(
     out_dir,
     *,
@@ -251,18 +282,9 @@ def run_demo(
     results: list[StageResult] = []
     figures: list[Path] = []
     runs = demo_series(quick)
-    for i, (name, scenario) in enumerate(runs.items()):
-        t0 = time.perf_counter()
-        rec = simulate(scenario, arm, servos, seed=seed + i)
-        progress(
-            f"[{i + 1}/{len(runs)}] {name}: simulated {scenario.duration:g} s "
-            f"in {time.perf_counter() - t0:.1f} s"
-        )
-        estimates = estimate_runs(rec, arm, calibration)
-        with warnings.catch_warnings():
-            # a stage the online filter gates throughout is NaN in the tables
-            warnings.simplefilter("ignore", RuntimeWarning)
-            results += evaluate(name, scenario, rec, arm, calibration, runs=estimates)
+    series = evaluate_series(arm, servos, calibration, runs, seed, progress)
+    for name, scenario, rec, estimates, run_results in series:
+        results += run_results
         paper, online = estimates
         path = out / f"figure_{name}.png"
         figures.append(plot_run(path, name, scenario, rec, paper, online))
