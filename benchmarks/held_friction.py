@@ -18,15 +18,21 @@ stage's settled part and joint, it prints:
   its direction term ``d · coulomb`` and back-EMF, less the true torque.
 
 ``left`` is what biases that stage's estimate, joint by joint; at
-POS(0, 90) 1 mN·m is about 1 g of payload. This is the measurement behind
-the README's "what limits the accuracy" and issue 4's closing notes.
+POS(0, 90) 1 mN·m is about 1 g of payload.
+
+Then the staircase (:func:`staircase`): single grasps of payloads from 100
+to 380 g in 5 g steps at POS(0, 90), each a run of its own, grouped where
+both servos end at the same encoder ticks with the same readings bit for
+bit. Loads within a group are the same to every estimator that sees the
+arm held still. This is the measurement behind the README's "what limits
+the accuracy" and issue 4's closing notes.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from cosim import paper_series, paper_servos, simulate
+from cosim import paper_series, paper_servos, series_a, simulate
 from cosim.evaluation import calibration_runs, fit_calibration, settled
 from dynamics import ArmModel
 from estimator.payload_model import calibration_list, regression_data
@@ -46,6 +52,30 @@ def stage_rows(arm, rec, exact, fitted):
         mass = rec.truth["mass"][sel][0]
         rows.append((mass, ticks, side, held[sel].mean(axis=0), left[sel].mean(axis=0)))
     return rows
+
+
+def staircase(arm, pose=(0, 90), masses=None, seed: int = 0) -> list[list[float]]:
+    """Payloads [kg] that the held servos read the same, in groups.
+
+    Each mass is grasped once (``series_a(pose, (m,))``, 4 s stages, seed
+    ``seed``); the settled part's encoder ticks and Present Load registers
+    (raw, sample by sample) are compared: consecutive masses whose readings
+    are equal bit for bit form a group.
+    """
+    masses = np.arange(0.100, 0.3801, 0.005) if masses is None else masses
+    groups, last = [], None
+    for m in masses:
+        scenario = series_a(pose, (float(m),), stage_duration=4.0)
+        rec = simulate(scenario, arm, seed=seed)
+        part = rec.select(settled(scenario, rec, 2.0, 1))
+        raw = part.raw
+        key = (raw["position_ticks"].tobytes(), raw["load_register"].tobytes())
+        if key == last:
+            groups[-1].append(float(m))
+        else:
+            groups.append([float(m)])
+        last = key
+    return groups
 
 
 def main() -> None:
@@ -70,6 +100,11 @@ def main() -> None:
                 f"{side[0]:+4.1f} {side[1]:+4.1f}  {held[0] * 1e3:+6.1f} "
                 f"{held[1] * 1e3:+6.1f}  {left[0] * 1e3:+6.1f} {left[1] * 1e3:+6.1f}"
             )
+
+    print("payloads read the same held still at POS(0, 90) (one grasp each) [g]:")
+    for group in staircase(arm):
+        if len(group) > 1:
+            print(f"  {group[0] * 1e3:.0f}–{group[-1] * 1e3:.0f}")
 
 
 if __name__ == "__main__":

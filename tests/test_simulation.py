@@ -12,6 +12,7 @@ from cosim import (
     Stage,
     ax18a,
     mx28,
+    series_a,
     simulate,
 )
 from cosim.evaluation import measurement_noise, settled
@@ -118,6 +119,31 @@ def test_stiction_holds_and_breaks():
     )
     assert f[0] == pytest.approx(-0.04) and v[0] == pytest.approx(1e-3 * 0.04 / 0.01)
     np.testing.assert_array_equal(held, [False, True])
+
+
+def test_a_held_servo_reads_its_duty_step_not_the_load(paper_arm):
+    # a stuck MX-28 reads the duty of its tick error (4 units, 24.7 mN·m per
+    # tick at P = 32) and a stuck AX-18A its own: loads within one step and
+    # the friction band end at the same ticks with the same readings, bit for
+    # bit (issue 4's accuracy floor at POS(0, 90))
+    parts = []
+    for mass in (0.134, 0.146):
+        scenario = series_a((0, 90), (mass,), stage_duration=3.0)
+        rec = simulate(scenario, paper_arm, seed=0)
+        parts.append(rec.select(settled(scenario, rec, 2.0, 1)))
+    a, b = parts
+    assert a.truth["stuck"].all() and b.truth["stuck"].all()
+    np.testing.assert_array_equal(a.raw["position_ticks"], b.raw["position_ticks"])
+    np.testing.assert_array_equal(a.raw["load_register"], b.raw["load_register"])
+    # while the joints carry what the 12 g more weighs (stuck: the torque the
+    # servos apply is gravity's; the true angles differ within a tick)
+    carried = b.truth["tau"].mean(axis=0) - a.truth["tau"].mean(axis=0)
+    q = a.truth["q"].mean(axis=0)
+    weighs = paper_arm.joint_torques(q, payload=Payload(0.146)) - (
+        paper_arm.joint_torques(q, payload=Payload(0.134))
+    )
+    np.testing.assert_allclose(carried, weighs, rtol=0.05)
+    assert np.all(weighs > 0.010)
 
 
 def test_measurement_noise_is_one_register_unit():
