@@ -26,11 +26,18 @@ quick).
 from __future__ import annotations
 
 import argparse
+import math
 
 from bench_cosim import friction_floor
 
 from cosim import paper_servos
-from cosim.demo import SETTLING_TARGET, demo_series, evaluate_series, summary
+from cosim.demo import (
+    SETTLING_TARGET,
+    demo_series,
+    evaluate_series,
+    load_changes,
+    summary,
+)
 from cosim.evaluation import fit_calibration
 from dynamics import ArmModel
 
@@ -46,8 +53,8 @@ def seed_rows(arm, seed: int, quick: bool) -> list[dict]:
     calibration = fit_calibration(arm, servos, seed=1000 + seed)
     runs = demo_series(quick)
     rows = []
-    quiet = evaluate_series(arm, servos, calibration, runs, seed, lambda _: None)
-    for _, scenario, rec, _, results in quiet:
+    series = evaluate_series(arm, servos, calibration, runs, seed, lambda _: None)
+    for _, scenario, rec, _, results in series:
         floor = dict(friction_floor(arm, scenario, rec))
         reported = {(r.stage, r.estimator): r.reported_std for r in results}
         for row in summary(results):
@@ -60,11 +67,8 @@ def seed_rows(arm, seed: int, quick: bool) -> list[dict]:
 
 def counts(rows: list[dict]) -> dict[str, int]:
     """How many stages (and load changes) meet each criterion."""
-    out = dict.fromkeys(
-        ("batch ⅓", "online ⅓", "batch 2σ", "online 2σ", "batch floor"), 0
-    )
-    out.update({"online floor": 0, "settled": 0, "changes": 0})
-    previous = {}
+    names = ("batch ⅓", "online ⅓", "batch 2σ", "online 2σ", "batch floor")
+    out = dict.fromkeys((*names, "online floor", "settled", "changes"), 0)
     for r in rows:
         allowance = abs(r["paper_error_kg"]) / 3
         floor = max(allowance, abs(r["floor_kg"]))
@@ -73,10 +77,9 @@ def counts(rows: list[dict]) -> dict[str, int]:
             out[f"{est} ⅓"] += error <= allowance
             out[f"{est} 2σ"] += error <= 2 * r[f"{est}_std_kg"]
             out[f"{est} floor"] += error <= floor
-        if r["run"] in previous and r["truth_kg"] != previous[r["run"]]:
-            out["changes"] += 1
-            out["settled"] += r["online_settling_s"] <= SETTLING_TARGET
-        previous[r["run"]] = r["truth_kg"]
+    for r in load_changes(rows):
+        out["changes"] += 1
+        out["settled"] += r["online_settling_s"] <= SETTLING_TARGET  # NaN: not
     return out
 
 
@@ -90,7 +93,7 @@ def misses(by_seed: dict[int, list[dict]]) -> list[str]:
             r = next(x for x in rows if (x["run"], x["stage"]) == (run, stage))
             allowance = abs(r["paper_error_kg"]) / 3
             b, o = r["batch_error_kg"], r["online_error_kg"]
-            missed |= max(abs(b), abs(o)) > allowance
+            missed |= not (abs(b) <= allowance and abs(o) <= allowance)  # NaN: missed
             cells.append(
                 f"s{seed}: ⅓ {allowance * 1e3:4.1f} floor {r['floor_kg'] * 1e3:+5.1f} "
                 f"batch {b * 1e3:+5.1f} online {o * 1e3:+5.1f}"
@@ -117,12 +120,14 @@ def main() -> None:
     print("stages missing ⅓ of the paper's error on some seed [g]:")
     print("\n".join(misses(by_seed)) or "  none")
     for est in ("batch", "online"):
-        ratio, seed, run, stage = max(
+        ratios = [
             (abs(r[f"{est}_error_kg"]) / r[f"{est}_std_kg"], seed, r["run"], r["stage"])
             for seed, rows in by_seed.items()
             for r in rows
-            if r[f"{est}_std_kg"] > 0  # NaN: a stage gated throughout
-        )
+            if r[f"{est}_std_kg"] > 0  # not NaN (a stage gated throughout), not 0
+        ]
+        finite = [x for x in ratios if math.isfinite(x[0])]
+        ratio, seed, run, stage = max(finite, default=(math.nan, "-", "-", "-"))
         where = f"{run} {stage}, seed {seed}"
         print(f"{est}: largest |error| / reported σ {ratio:.2f} ({where})")
 

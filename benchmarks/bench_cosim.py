@@ -112,13 +112,15 @@ def frictionless_efficiency(arm, runs: int) -> dict[str, tuple[float, float]]:
 
 
 def friction_floor(arm, scenario, rec) -> list[tuple[str, float]]:
-    """Batch error per stage of series A at POS(0, 90) with exact calibrations.
+    """Batch error per stage of ``rec`` (a run of ``scenario``) with exact calibrations.
 
     The servos' exact calibration (gain, offset, back-EMF; no direction
-    term) and a 20 mN·m friction band: what is left is what the servos' held
-    friction and hunting put in the readings, which no calibration removes.
-    ``rec``: the demo's run A0-90 of ``scenario`` (seed 0, the paper's
-    servos). Returns (stage, error [kg]) per stage.
+    term) and a 20 mN·m friction band, on each stage's settled part, the
+    payload centred as in the evaluation: on a still UAV what is left is
+    what the servos' held friction and hunting put in the readings, which no
+    calibration removes (on a moving one the model's errors in the motion
+    too). ``rec`` simulated with the paper's servos (here: the demo's run
+    A0-90, seed 0). Returns (stage name, error [kg]) per stage.
     """
     servos = paper_servos()
     cal = {

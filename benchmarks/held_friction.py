@@ -57,12 +57,13 @@ def stage_rows(arm, rec, exact, fitted):
 def staircase(arm, pose=(0, 90), masses=None, seed: int = 0) -> list[list[float]]:
     """Payloads [kg] that the held servos read the same, in groups.
 
-    Each mass is grasped once (``series_a(pose, (m,))``, 4 s stages, seed
-    ``seed``); the settled part's encoder ticks and Present Load registers
-    (raw, sample by sample) are compared: consecutive masses whose readings
-    are equal bit for bit form a group.
+    ``pose``: joint angles [°]; ``masses``: ascending [kg], default 100 to
+    380 g in 5 g steps. Each mass is grasped once (``series_a(pose, (m,))``,
+    4 s stages, seed ``seed``); the settled part's encoder ticks and Present
+    Load registers (raw, sample by sample) are compared: consecutive masses
+    whose readings are equal bit for bit form a group.
     """
-    masses = np.arange(0.100, 0.3801, 0.005) if masses is None else masses
+    masses = np.arange(100, 381, 5) / 1000 if masses is None else masses
     groups, last = [], None
     for m in masses:
         scenario = series_a(pose, (float(m),), stage_duration=4.0)

@@ -17,18 +17,18 @@ import statistics
 import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from dynamics import ArmModel
-from estimator import Recording
+from estimator import CalibrationResult, PaperRun, PayloadEstimate, Recording
 
 from .evaluation import StageResult, estimate_runs, evaluate, fit_calibration
 from .figures import plot_run
 from .scenario import Scenario
 from .scenarios import paper_series
-from .servo_model import paper_servos
+from .servo_model import ServoModel, paper_servos
 from .simulation import simulate
 
 #: Stage length of the quick runs [s]: series A and C, series B.
@@ -187,24 +187,33 @@ def format_table_one(rows: list[dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def load_changes(rows: list[dict[str, object]]) -> list[dict[str, object]]:
+    """The :func:`summary` rows that start with a load change.
+
+    A load change is a stage whose payload mass differs from the one before
+    it in the same run (``rows`` in each run's stage order).
+    """
+    changes = []
+    previous = {}  # run → the payload mass of its last stage seen [kg]
+    for r in rows:
+        if r["run"] in previous and r["truth_kg"] != previous[r["run"]]:
+            changes.append(r)
+        previous[r["run"]] = r["truth_kg"]
+    return changes
+
+
 def format_targets(results: list[StageResult]) -> str:
     """The targets as counts: errors against the paper's, settling after a change.
 
     A stage's error meets the target at ≤ ⅓ of the paper algorithm's
-    (:func:`summary`); a load change is a stage whose payload mass differs
-    from the one before it in the same run (``results`` in stage order).
+    (:func:`summary`); settling is counted after each :func:`load_changes`
+    (``results`` in stage order).
     """
     rows = summary(results)
     n = len(rows)
     batch = sum(r["batch_over_paper"] <= 1 / 3 for r in rows)
     online = sum(r["online_over_paper"] <= 1 / 3 for r in rows)
-    settling = []
-    previous = {}  # run → the payload mass of its last stage seen [kg]
-    for r in rows:  # in each run's stage order
-        mass = r["truth_kg"]
-        if r["run"] in previous and mass != previous[r["run"]]:
-            settling.append(r["online_settling_s"])
-        previous[r["run"]] = mass
+    settling = [r["online_settling_s"] for r in load_changes(rows)]
     settling = [math.inf if math.isnan(x) else x for x in settling]
     fast = sum(x <= SETTLING_TARGET for x in settling)
     median = statistics.median(settling) if settling else math.nan
@@ -221,12 +230,20 @@ def format_targets(results: list[StageResult]) -> str:
 
 def evaluate_series(
     arm: ArmModel,
-    servos,
-    calibration,
+    servos: Sequence[ServoModel],
+    calibration: CalibrationResult,
     runs: dict[str, Scenario],
     seed: int = 0,
     progress: Callable[[str], object] = print,
-) -> Iterator[tuple[str, Scenario, Recording, tuple, list[StageResult]]]:
+) -> Iterator[
+    tuple[
+        str,
+        Scenario,
+        Recording,
+        tuple[PaperRun, list[PayloadEstimate]],
+        list[StageResult],
+    ]
+]:
     """Simulate and evaluate ``runs`` one by one, as the demo does.
 
     Run i is simulated with seed ``seed + i``. Yields, per run, its name, its

@@ -10,7 +10,7 @@ import pytest
 
 from cosim import paper_series
 from cosim.cli import main
-from cosim.demo import TABLE_ONE_COLUMNS, demo_series, run_demo
+from cosim.demo import TABLE_ONE_COLUMNS, demo_series, load_changes, run_demo
 from cosim.evaluation import StageResult
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -134,3 +134,14 @@ def test_targets_count_every_stage_and_each_load_change(demo):
     assert f"batch {batch}/{len(rows)} stages, online {online}/{len(rows)}" in text
     # series A adds three loads at each of three poses, series C one; B none
     assert "/10 load changes" in text
+
+
+def test_a_load_change_is_a_new_mass_within_one_run():
+    masses = [("A", 0.0), ("A", 0.1), ("A", 0.1), ("B", 0.2), ("B", 0.0), ("A", 0.2)]
+    rows = [
+        {"run": run, "stage": str(i), "truth_kg": mass}
+        for i, (run, mass) in enumerate(masses)
+    ]
+    # B's first stage is no change (nothing before it in B); A's last is,
+    # against A's last mass seen (0.1 kg), not B's
+    assert [r["stage"] for r in load_changes(rows)] == ["1", "4", "5"]
