@@ -207,12 +207,22 @@ def format_targets(results: list[StageResult]) -> str:
 
     A stage's error meets the target at ≤ ⅓ of the paper algorithm's
     (:func:`summary`); settling is counted after each :func:`load_changes`
-    (``results`` in stage order).
+    (``results`` in stage order). Beside them, not a target: the stages
+    where an estimator's error is within twice the std it reports (is its
+    uncertainty honest?).
     """
     rows = summary(results)
     n = len(rows)
     batch = sum(r["batch_over_paper"] <= 1 / 3 for r in rows)
     online = sum(r["online_over_paper"] <= 1 / 3 for r in rows)
+    covered = {
+        label: sum(
+            abs(r.error) <= 2 * r.reported_std  # NaN: not covered
+            for r in results
+            if r.estimator == label
+        )
+        for label in ("batch", "online")
+    }
     settling = [r["online_settling_s"] for r in load_changes(rows)]
     settling = [math.inf if math.isnan(x) else x for x in settling]
     fast = sum(x <= SETTLING_TARGET for x in settling)
@@ -224,6 +234,8 @@ def format_targets(results: list[StageResult]) -> str:
             f"online {online}/{n}",
             f"  online settling to 5 % within {SETTLING_TARGET} s: "
             f"{fast}/{len(settling)} load changes (median {median:.2f} s)",
+            f"  (error within 2σ of its own std: batch {covered['batch']}/{n} "
+            f"stages, online {covered['online']}/{n})",
         ]
     )
 

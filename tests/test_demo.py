@@ -134,6 +134,16 @@ def test_targets_count_every_stage_and_each_load_change(demo):
     assert f"batch {batch}/{len(rows)} stages, online {online}/{len(rows)}" in text
     # series A adds three loads at each of three poses, series C one; B none
     assert "/10 load changes" in text
+    results = demo[0].results
+    covered = [
+        sum(abs(r.error) <= 2 * r.reported_std for r in results if r.estimator == e)
+        for e in ("batch", "online")
+    ]
+    assert any(
+        f"batch {covered[0]}/{len(rows)} stages, online {covered[1]}/{len(rows)})"
+        in line
+        for line in lines
+    )
 
 
 def test_a_load_change_is_a_new_mass_within_one_run():
