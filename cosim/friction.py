@@ -65,5 +65,9 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
     v_next = free + dt * (inverse @ friction)
     # a sliding joint that friction would push through zero stops instead
     crossed = (np.abs(v) >= STUCK_SPEED) & (v * v_next < 0)
-    v_next[crossed] = 0.0
+    if crossed.any():
+        v_next[crossed] = 0.0
+        # the friction that stopped it is what that took, not the whole
+        # Coulomb torque: the one consistent with the velocities it leaves
+        friction = mass @ (v_next - free) / dt
     return friction, v_next, stuck

@@ -121,6 +121,39 @@ def test_stiction_holds_and_breaks():
     np.testing.assert_array_equal(held, [False, True])
 
 
+def test_friction_that_stops_a_joint_is_what_stopping_took():
+    mass = np.diag([0.01, 0.02])
+    coulomb, stiction = np.full(2, 0.04), np.full(2, 0.05)
+    # joint 0 slides slowly: a whole step of Coulomb friction would reverse
+    # it, so it stops, and the friction reported is the torque that stopping
+    # took (M Δv / dt), below Coulomb: the momentum balance holds
+    v = np.array([1e-3, 0.0])
+    f, v_next, _ = friction_step(mass, np.zeros(2), v, 1e-3, coulomb, stiction)
+    assert v_next[0] == 0.0
+    np.testing.assert_allclose(mass @ (v_next - v) / 1e-3, f, atol=1e-15)
+    assert f[0] == pytest.approx(-0.01) and abs(f[0]) < coulomb[0]
+
+
+def test_the_true_torque_of_a_hunting_servo_averages_to_the_load(paper_arm):
+    # at POS(90, 0) with 360 g both servos hunt in a limit cycle, their
+    # velocity crossing zero every few steps; the torque they apply (truth
+    # "tau") averages to what the load and the arm weigh at the true angles.
+    # It read 11 and 9 mN·m high when a stop was booked as a whole step of
+    # Coulomb friction.
+    scenario = series_a((90, 0), (0.36,), stage_duration=10.0)
+    rec = simulate(scenario, paper_arm, seed=2)
+    part = rec.select(settled(scenario, rec, 2.0, 1))
+    assert not part.truth["stuck"].any()  # hunting throughout
+    applied = np.asarray(part.truth["tau"])
+    weight = np.array(
+        [paper_arm.joint_torques(q, payload=Payload(0.36)) for q in part.truth["q"]]
+    )
+    gap = applied - weight
+    # reads meet the cycle at random phases: the mean's std is std/√n
+    tolerance = 4 * gap.std(axis=0) / np.sqrt(len(gap))
+    assert np.all(np.abs(gap.mean(axis=0)) < tolerance), (gap.mean(axis=0), tolerance)
+
+
 def test_a_held_servo_reads_its_duty_step_not_the_load(paper_arm):
     # a stuck MX-28 reads the duty of its tick error (4 units, 24.7 mN·m per
     # tick at P = 32) and a stuck AX-18A its own: loads within one step and
