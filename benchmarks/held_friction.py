@@ -8,6 +8,7 @@ stage's settled part and joint, it prints:
 
 * ``ticks``: how many encoder values the joint showed (1: stuck; 2 or more:
   hunting across a tick edge, or creeping);
+* ``upper``: the fraction of samples at the highest of them (1 when stuck);
 * ``d``: the mean friction side the estimators use
   (:func:`estimator.segments.friction_side`: −1 sagged into the pose, 0 no
   motion seen);
@@ -39,7 +40,7 @@ from estimator.payload_model import calibration_list, regression_data
 
 
 def stage_rows(arm, rec, exact, fitted):
-    """(mass [kg], ticks, d, held [N·m], left [N·m]) per stage of ``rec``."""
+    """(mass [kg], ticks, upper, d, held [N·m], left [N·m]) per stage of ``rec``."""
     data = regression_data(arm, rec)
     truth = np.asarray(rec.truth["tau"])
     held, left = data.calibrated(exact) - truth, data.calibrated(fitted) - truth
@@ -48,9 +49,12 @@ def stage_rows(arm, rec, exact, fitted):
     for k in np.unique(stages):
         sel = stages == k
         ticks = [len(np.unique(rec.q[sel, j])) for j in range(arm.nq)]
+        upper = np.mean(rec.q[sel] == rec.q[sel].max(axis=0), axis=0)
         side = data.friction_side[sel].mean(axis=0)
         mass = rec.truth["mass"][sel][0]
-        rows.append((mass, ticks, side, held[sel].mean(axis=0), left[sel].mean(axis=0)))
+        rows.append(
+            (mass, ticks, upper, side, held[sel].mean(axis=0), left[sel].mean(axis=0))
+        )
     return rows
 
 
@@ -86,7 +90,7 @@ def main() -> None:
     calibration = calibration_runs(arm, servos)
     fitted = calibration_list(arm, fit_calibration(arm, servos, runs=calibration))
     print(
-        f"{'run':14s} {'load':>5s}  {'ticks':>5s}  {'d':>10s}  "
+        f"{'run':14s} {'load':>5s}  {'ticks':>5s}  {'upper':>9s}  {'d':>10s}  "
         f"{'held [mN·m]':>13s}  {'left [mN·m]':>13s}"
     )
     runs = [(f"cal {i}", r) for i, r in enumerate(calibration)]
@@ -95,9 +99,10 @@ def main() -> None:
             rec = simulate(scenario, arm, seed=i)
             runs.append((name, rec.select(settled(scenario, rec, 2.0))))
     for name, rec in runs:
-        for mass, ticks, side, held, left in stage_rows(arm, rec, exact, fitted):
+        for mass, ticks, upper, side, held, left in stage_rows(arm, rec, exact, fitted):
             print(
                 f"{name:14s} {mass * 1e3:4.0f}g  {ticks[0]:2d} {ticks[1]:2d}  "
+                f"{upper[0]:4.2f} {upper[1]:4.2f}  "
                 f"{side[0]:+4.1f} {side[1]:+4.1f}  {held[0] * 1e3:+6.1f} "
                 f"{held[1] * 1e3:+6.1f}  {left[0] * 1e3:+6.1f} {left[1] * 1e3:+6.1f}"
             )
