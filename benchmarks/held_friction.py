@@ -3,12 +3,15 @@
     python benchmarks/held_friction.py
 
 For the calibration runs (``cosim.evaluation.calibration_runs``: their poses,
-masses and seeds) and the paper's series A (the demo's runs and seeds), per
-stage's settled part and joint, it prints:
+masses and seeds), the paper's series A (the demo's runs and seeds) and six
+other poses (:data:`OTHER_POSES`), per stage's settled part and joint, it
+prints:
 
 * ``ticks``: how many encoder values the joint showed (1: stuck; 2 or more:
   hunting across a tick edge, or creeping);
-* ``upper``: the fraction of samples at the highest of them (1 when stuck);
+* ``high``: where the joint shows exactly two encoder values, the fraction of
+  samples at the one where its reading is the larger torque (where its
+  controller pushes harder); blank otherwise;
 * ``d``: the mean friction side the estimators use
   (:func:`estimator.segments.friction_side`: −1 sagged into the pose, 0 no
   motion seen);
@@ -20,6 +23,11 @@ stage's settled part and joint, it prints:
 
 ``left`` is what biases that stage's estimate, joint by joint; at
 POS(0, 90) 1 mN·m is about 1 g of payload.
+
+Then a lead (:func:`dither_lead`): over the loaded stages where the AX-18A
+hunts between two ticks, how the MX-28's held friction follows the AX-18A's
+``high`` fraction, and how well a line fitted on the calibration runs'
+stages alone predicts the other stages, against the calibration runs' mean.
 
 Then the staircase (:func:`staircase`): single grasps of payloads from 100
 to 380 g in 5 g steps at POS(0, 90), each a run of its own, grouped where
@@ -40,20 +48,23 @@ from estimator.payload_model import calibration_list, regression_data
 
 
 def stage_rows(arm, rec, exact, fitted):
-    """(mass [kg], ticks, upper, d, held [N·m], left [N·m]) per stage of ``rec``."""
+    """(mass [kg], ticks, high, d, held [N·m], left [N·m]) per stage of ``rec``."""
     data = regression_data(arm, rec)
     truth = np.asarray(rec.truth["tau"])
-    held, left = data.calibrated(exact) - truth, data.calibrated(fitted) - truth
+    reading = data.calibrated(exact)
+    held, left = reading - truth, data.calibrated(fitted) - truth
     stages = np.asarray(rec.truth["stage"])
     rows = []
     for k in np.unique(stages):
         sel = stages == k
         ticks = [len(np.unique(rec.q[sel, j])) for j in range(arm.nq)]
-        upper = np.mean(rec.q[sel] == rec.q[sel].max(axis=0), axis=0)
+        high = np.array(
+            [_high_fraction(rec.q[sel, j], reading[sel, j]) for j in range(arm.nq)]
+        )
         side = data.friction_side[sel].mean(axis=0)
         mass = rec.truth["mass"][sel][0]
         rows.append(
-            (mass, ticks, upper, side, held[sel].mean(axis=0), left[sel].mean(axis=0))
+            (mass, ticks, high, side, held[sel].mean(axis=0), left[sel].mean(axis=0))
         )
     return rows
 
@@ -83,6 +94,57 @@ def staircase(arm, pose=(0, 90), masses=None, seed: int = 0) -> list[list[float]
     return groups
 
 
+#: Poses [°] and masses [kg] beyond the calibration runs' and the paper's,
+#: for the lead (seeds 500 + i).
+OTHER_POSES = ((10, 80), (40, 50), (50, 20), (80, 10), (25, 40), (65, 60))
+OTHER_MASSES = (0.12, 0.24, 0.33)
+
+
+def _high_fraction(q: np.ndarray, torque: np.ndarray) -> float:
+    """Share of samples at the higher-torque one of exactly two ticks, or NaN."""
+    ticks = np.unique(q)
+    if ticks.size != 2:
+        return float("nan")
+    at_upper = q == ticks[1]
+    upper_higher = torque[at_upper].mean() > torque[~at_upper].mean()
+    return float(np.mean(at_upper if upper_higher else ~at_upper))
+
+
+def _cell(value: float) -> str:
+    return "    " if np.isnan(value) else f"{value:4.2f}"
+
+
+def dither_lead(rows) -> str:
+    """The MX-28's held friction against the AX-18A's ``high`` fraction.
+
+    ``rows``: (run name, mass [kg], high (nq,), held (nq,) [N·m]) per stage;
+    the loaded stages where the AX-18A (joint 2) shows two ticks are used.
+    Returns lines: the correlation over them, the line ``held ≈ a + b·high``
+    fitted on the calibration runs' stages, and its rms on the others [mN·m]
+    beside that of the calibration runs' mean (what a constant direction
+    term predicts).
+    """
+    used = [(n, h[1], d[0] * 1e3) for n, m, h, d in rows if m > 0 and h[1] == h[1]]
+    name = np.array([n for n, *_ in used])
+    high, held = (np.array([u[i] for u in used]) for i in (1, 2))
+    cal = np.char.startswith(name, "cal")
+    line = np.polyfit(high[cal], held[cal], 1)
+    other = ~cal
+    rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    by_line = rms(held[other] - np.polyval(line, high[other]))
+    by_mean = rms(held[other] - held[cal].mean())
+    return "\n".join(
+        [
+            f"MX-28 held friction against the AX-18A's high fraction, {len(used)} "
+            f"stages: correlation {np.corrcoef(high, held)[0, 1]:+.2f}",
+            f"  fitted on the {int(cal.sum())} calibration stages: held ≈ "
+            f"{line[1]:+.1f} {line[0]:+.1f}·high mN·m; on the {int(other.sum())} "
+            f"others rms {by_line:.1f} mN·m (the calibration stages' mean: "
+            f"{by_mean:.1f})",
+        ]
+    )
+
+
 def main() -> None:
     arm = ArmModel.from_urdf()
     servos = paper_servos()
@@ -90,7 +152,7 @@ def main() -> None:
     calibration = calibration_runs(arm, servos)
     fitted = calibration_list(arm, fit_calibration(arm, servos, runs=calibration))
     print(
-        f"{'run':14s} {'load':>5s}  {'ticks':>5s}  {'upper':>9s}  {'d':>10s}  "
+        f"{'run':14s} {'load':>5s}  {'ticks':>5s}  {'high':>9s}  {'d':>10s}  "
         f"{'held [mN·m]':>13s}  {'left [mN·m]':>13s}"
     )
     runs = [(f"cal {i}", r) for i, r in enumerate(calibration)]
@@ -98,15 +160,22 @@ def main() -> None:
         if name.startswith("A"):
             rec = simulate(scenario, arm, seed=i)
             runs.append((name, rec.select(settled(scenario, rec, 2.0))))
+    for i, pose in enumerate(OTHER_POSES):
+        scenario = series_a(pose, OTHER_MASSES, stage_duration=6.0)
+        rec = simulate(scenario, arm, servos, seed=500 + i)
+        runs.append((f"{pose}", rec.select(settled(scenario, rec, 2.0))))
+    rows = []
     for name, rec in runs:
-        for mass, ticks, upper, side, held, left in stage_rows(arm, rec, exact, fitted):
+        for mass, ticks, high, side, held, left in stage_rows(arm, rec, exact, fitted):
+            rows.append((name, mass, high, held))
             print(
                 f"{name:14s} {mass * 1e3:4.0f}g  {ticks[0]:2d} {ticks[1]:2d}  "
-                f"{upper[0]:4.2f} {upper[1]:4.2f}  "
+                f"{_cell(high[0])} {_cell(high[1])}  "
                 f"{side[0]:+4.1f} {side[1]:+4.1f}  {held[0] * 1e3:+6.1f} "
                 f"{held[1] * 1e3:+6.1f}  {left[0] * 1e3:+6.1f} {left[1] * 1e3:+6.1f}"
             )
 
+    print(dither_lead(rows))
     print("payloads read the same held still at POS(0, 90) (one grasp each) [g]:")
     for group in staircase(arm):
         if len(group) > 1:
