@@ -68,6 +68,10 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
     if crossed.any():
         v_next[crossed] = 0.0
         # the friction that stopped it is what that took, not the whole
-        # Coulomb torque: the one consistent with the velocities it leaves
+        # Coulomb torque: the one consistent with the velocities it leaves.
+        # The stop is local (the other joints keep their velocities, where an
+        # impulse solved through M would change them too), so for that one
+        # step their friction carries the stop's coupling M_ij Δv_j / dt; it
+        # averages out over a limit cycle (tests/test_simulation.py)
         friction = mass @ (v_next - free) / dt
     return friction, v_next, stuck
