@@ -29,6 +29,8 @@ ORIENTATION = slice(0, 4)
 ANGULAR_VELOCITY = slice(4, 7)
 ANGULAR_ACCELERATION = slice(7, 10)
 LINEAR_ACCELERATION = slice(10, 13)
+#: How many numbers :meth:`BaseMotion.as_vector` holds.
+BASE_SIZE = LINEAR_ACCELERATION.stop
 
 
 def _normalised_quaternion(name: str, value: object) -> np.ndarray:
@@ -183,7 +185,7 @@ class BaseMotion:
     @classmethod
     def from_vector(cls, values: object) -> BaseMotion:
         """Inverse of :meth:`as_vector`."""
-        vec = as_vector("base", values, 13)
+        vec = as_vector("base", values, BASE_SIZE)
         return cls(
             vec[ORIENTATION],
             vec[ANGULAR_VELOCITY],

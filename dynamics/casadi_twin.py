@@ -29,6 +29,7 @@ import pinocchio as pin
 from .base_motion import (
     ANGULAR_ACCELERATION,
     ANGULAR_VELOCITY,
+    BASE_SIZE,
     GRAVITY_WORLD,
     LINEAR_ACCELERATION,
     ORIENTATION,
@@ -109,7 +110,7 @@ class CasadiTwin:
         model = arm.model
         n = arm.nq
         q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
-        base, pi = ca.SX.sym("base", 13), ca.SX.sym("pi", 10)
+        base, pi = ca.SX.sym("base", BASE_SIZE), ca.SX.sym("pi", 10)
         rot_wm = _rotation_xyzw(base[ORIENTATION])
         vel = {1: _Motion(ca.SX.zeros(3), base[ANGULAR_VELOCITY])}
         specific = base[LINEAR_ACCELERATION] - GRAVITY_WORLD

@@ -34,6 +34,9 @@ def _checked_inertia(value: object, mass: float) -> np.ndarray:
     slack = max(_INERTIA_SLACK * abs(np.trace(inertia)), _INERTIA_FLOOR)
     if not np.allclose(inertia, inertia.T, rtol=0.0, atol=slack):
         raise InvalidInput("inertia", value, "is not symmetric")
+    # symmetric within rounding: keep the symmetric part (π reads one half),
+    # and check that one (eigvalsh would read only the lower triangle)
+    inertia = (inertia + inertia.T) / 2
     principal = np.linalg.eigvalsh(inertia)
     if principal[0] < -slack:
         raise InvalidInput("inertia", value, "is not positive semi-definite")
@@ -43,8 +46,7 @@ def _checked_inertia(value: object, mass: float) -> np.ndarray:
         )
     if mass == 0.0 and principal[2] > _INERTIA_FLOOR:
         raise InvalidInput("inertia", value, "is non-zero for a massless body")
-    # symmetric within rounding: keep the symmetric part (π reads one half)
-    return (inertia + inertia.T) / 2
+    return inertia
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,7 +14,8 @@ import numpy as np
 #: How far a joint must move from where its last motion was seen to count as
 #: a new motion [rad]: more than one AX-18A tick (0.005 rad) and about four
 #: MX-28 ticks (3.9 of 1.5 mrad), so an encoder flickering by a tick at rest
-#: is no motion (as in the online estimator's ``motion_threshold``).
+#: is no motion, while any real move into a pose is (the online estimator's
+#: ``motion_threshold`` and ``friction_decorrelation`` default to it).
 MOTION_THRESHOLD = 0.006
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dynamics.base_motion import BASE_SIZE
+
 #: Event bits of ``output[OUTPUT.events]`` and their names in
 #: :attr:`PayloadEstimate.events`. The first five flag the sample as bad
 #: input: the state is left as it was but for ``n_flagged``.
@@ -157,7 +159,7 @@ INPUT_BLOCKS = (
     ("tau", "nq", "servo torque readings [N·m], servo sense, uncalibrated"),
     ("v", "nq", "joint velocities [rad/s]"),
     ("a", "nq", "joint accelerations [rad/s²]"),
-    ("base", 13, "BaseMotion.as_vector(): quaternion x, y, z, w, ω, α, a"),
+    ("base", BASE_SIZE, "BaseMotion.as_vector(): quaternion x, y, z, w, ω, α, a"),
 )
 
 #: ``params``: calibration, noise and tuning (see :class:`OnlineTuning`).

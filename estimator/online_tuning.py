@@ -57,25 +57,21 @@ class OnlineTuning:
         com_min_mass: Below this mass [kg] (or 3σ of it) c = m·c/m is NaN.
         friction_decorrelation: Joint motion [rad] after which a servo's
             stuck friction is a new, independent draw (the filter's C ← 0).
-            Default :data:`~estimator.motion.MOTION_THRESHOLD` (0.006 rad),
-            the travel that counts as a motion: a joint that has moved that
-            far has slipped, and where it sticks again its gear holds
-            whatever the new pose needs, so the friction re-seats exactly
-            where the direction term sees a motion. An encoder flickering by
-            a tick at rest stays one draw. (With 0.02 rad, a joint's creep
-            into its pose, the sag after a grasp, shared one draw with the
-            pose it came to rest at, and its lagging readings held the
-            estimate back for a second at the paper's POS(45, 45) with
-            138 g.) The batch fit's friction segments
-            use the same travel (:func:`~estimator.segments.friction_segments`).
+            Default :data:`~estimator.motion.MOTION_THRESHOLD`, the travel
+            that counts as a motion: a joint that has moved that far has
+            slipped, and where it sticks again its gear holds whatever the
+            new pose needs, so the friction re-seats exactly where the
+            direction term sees a motion, including a joint's creep into its
+            pose after a grasp. An encoder flickering by a tick at rest stays
+            one draw. The batch fit's friction segments use the same travel
+            (:func:`~estimator.segments.friction_segments`).
         motion_threshold: How far [rad] a joint must move from where its
             last motion direction was set to count as a new motion, setting
             d = sign(q − q_last) (the direction term d·coulomb, see
-            :mod:`estimator.online_step`). 0.006 rad: more than one AX-18A
-            tick (5.1 mrad) and 3.9 MX-28 ticks (1.5 mrad), so an encoder
-            flickering by a tick at rest is no motion, while any real move
-            into a pose is. Motion accumulates (a Schmitt trigger), so a slow
-            creep is seen once it has gone that far.
+            :mod:`estimator.online_step`). Default
+            :data:`~estimator.motion.MOTION_THRESHOLD` (why that travel: its
+            docs). Motion accumulates (a Schmitt trigger), so a slow creep is
+            seen once it has gone that far.
         rest_speed: A joint turning faster than this [rad/s] is moving: its
             kinematics enter per sample, not held at their mean since it last
             moved, and its friction opposes its velocity

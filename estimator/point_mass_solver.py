@@ -78,24 +78,26 @@ def _polish(x, hess, grad, lo, hi, steps: int = 3):
     def z_of(x):
         return np.concatenate([point_mass_parameters(x[:4]), x[4:]])
 
-    def change(x, trial):
-        z, dz = z_of(x), z_of(trial) - z_of(x)
-        return float(dz @ (hess @ z - grad) + 0.5 * dz @ hess @ dz)
+    def change(z, slope, trial):  # cost(trial) − cost(z), from dz
+        dz = z_of(trial) - z
+        return float(dz @ slope + 0.5 * dz @ hess @ dz)
 
     for _ in range(steps):
         free = (x > lo + 1e-9) & (x < hi - 1e-9)
         if not free.any():
             break
-        jac = np.zeros((len(z_of(x)), len(x)))
+        z = z_of(x)
+        slope = hess @ z - grad  # the cost's gradient in z
+        jac = np.zeros((len(z), len(x)))
         jac[:10, :4] = parameter_jacobian(x[:4])
         jac[10:, 4:] = np.eye(len(x) - 4)
         jac = jac[:, free]
-        gradient = jac.T @ (hess @ z_of(x) - grad)
+        gradient = jac.T @ slope
         step = -np.linalg.lstsq(jac.T @ hess @ jac, gradient, rcond=1e-12)[0]
         for _ in range(20):
             trial = x.copy()
             trial[free] = np.clip(x[free] + step, lo[free], hi[free])
-            if change(x, trial) <= 0.0:
+            if change(z, slope, trial) <= 0.0:
                 x = trial
                 break
             step = step / 2

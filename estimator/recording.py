@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from dynamics import BaseMotion
-from dynamics.base_motion import QUATERNION_NORM_TOLERANCE
+from dynamics.base_motion import BASE_SIZE, QUATERNION_NORM_TOLERANCE
 from dynamics.servo import LOAD_LIMIT, ServoSpec
 
 from .exceptions import BadSample, BadShape
@@ -17,7 +17,6 @@ from .motion import motion_direction
 from .servo_readings import decode_readings
 
 #: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.
-BASE_COLUMNS = 13
 #: BaseMotion.as_vector() of a hovering UAV.
 HOVER_VECTOR = BaseMotion.hover().as_vector()
 
@@ -132,7 +131,7 @@ class Recording:
             return None
         if isinstance(base, BaseMotion):
             return np.tile(base.as_vector(), (n, 1))
-        arr = _matrix("base", base, n, BASE_COLUMNS).copy()
+        arr = _matrix("base", base, n, BASE_SIZE).copy()
         norms = np.linalg.norm(arr[:, :4], axis=1)
         bad = np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE
         if bad.any():
@@ -328,7 +327,9 @@ class Recording:
                 arrays["dropped_field"] = rows[:, 1].astype(str)
                 arrays["dropped_reason"] = rows[:, 2].astype(str)
             elif value.dtype == object:  # np.load could not read it back
-                raise BadShape(f"raw[{key!r}]", value.shape, "a numeric array")
+                raise BadShape(
+                    f"raw[{key!r}]", value.shape, "a numeric array, not Python objects"
+                )
             else:
                 arrays[f"raw_{key}"] = value
         np.savez_compressed(path, format=np.array("skyscale-recording-1"), **arrays)
