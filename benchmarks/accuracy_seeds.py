@@ -30,57 +30,52 @@ import math
 
 from bench_cosim import friction_floor
 
-from cosim import paper_servos
-from cosim.demo import (
-    SETTLING_TARGET,
-    demo_series,
-    evaluate_series,
-    load_changes,
-    summary,
-)
-from cosim.evaluation import fit_calibration
+from cosim.demo import evaluate_series, summary, target_counts
 from dynamics import ArmModel
 
 
-def seed_rows(arm, seed: int, quick: bool) -> list[dict]:
-    """One row per stage of every run: the demo's summary, σs and the floor.
+def seed_rows(arm, seed: int, quick: bool) -> tuple[list[dict], dict[str, float]]:
+    """What ``skyscale demo --seed seed`` evaluates: summary rows and counts.
 
-    Adds to :func:`cosim.demo.summary`'s columns ``batch_std_kg``,
-    ``online_std_kg`` (the estimators' reported stds) and ``floor_kg`` (the
-    exact-calibration batch error).
+    The rows are :func:`cosim.demo.summary`'s, each with ``floor_kg`` (the
+    exact-calibration batch error) and ``batch_std_kg``, ``online_std_kg``
+    (the stds the estimators report) added; the counts are
+    :func:`cosim.demo.target_counts`' and ``batch_floor``, ``online_floor``:
+    the stages whose error is at most the larger of ⅓ of the paper's and
+    that floor.
     """
-    servos = paper_servos()
-    calibration = fit_calibration(arm, servos, seed=1000 + seed)
-    runs = demo_series(quick)
-    rows = []
-    series = evaluate_series(arm, servos, calibration, runs, seed, lambda _: None)
-    for _, scenario, rec, _, results in series:
+    rows, results = [], []
+    quiet = lambda _: None  # noqa: E731
+    for _, scenario, rec, _, run_results in evaluate_series(arm, quick, seed, quiet):
         floor = dict(friction_floor(arm, scenario, rec))
-        reported = {(r.stage, r.estimator): r.reported_std for r in results}
-        for row in summary(results):
-            row["batch_std_kg"] = reported[(row["stage"], "batch")]
-            row["online_std_kg"] = reported[(row["stage"], "online")]
+        reported = {(r.stage, r.estimator): r.reported_std for r in run_results}
+        for row in summary(run_results):
             row["floor_kg"] = floor[row["stage"]]
+            for est in ("batch", "online"):
+                row[f"{est}_std_kg"] = reported[(row["stage"], est)]
             rows.append(row)
-    return rows
+        results += run_results
+    counts = target_counts(results)
+    for est in ("batch", "online"):
+        counts[f"{est}_floor"] = sum(
+            abs(r[f"{est}_error_kg"])
+            <= max(abs(r["paper_error_kg"]) / 3, abs(r["floor_kg"]))
+            for r in rows
+        )
+    return rows, counts
 
 
-def counts(rows: list[dict]) -> dict[str, int]:
-    """How many stages (and load changes) meet each criterion."""
-    names = ("batch ⅓", "online ⅓", "batch 2σ", "online 2σ", "batch floor")
-    out = dict.fromkeys((*names, "online floor", "settled", "changes"), 0)
-    for r in rows:
-        allowance = abs(r["paper_error_kg"]) / 3
-        floor = max(allowance, abs(r["floor_kg"]))
-        for est in ("batch", "online"):
-            error = abs(r[f"{est}_error_kg"])
-            out[f"{est} ⅓"] += error <= allowance
-            out[f"{est} 2σ"] += error <= 2 * r[f"{est}_std_kg"]
-            out[f"{est} floor"] += error <= floor
-    for r in load_changes(rows):
-        out["changes"] += 1
-        out["settled"] += r["online_settling_s"] <= SETTLING_TARGET  # NaN: not
-    return out
+#: The counts printed per seed, and their column heads.
+COLUMNS = {
+    "batch": "batch ⅓",
+    "online": "online ⅓",
+    "batch_2σ": "batch 2σ",
+    "online_2σ": "online 2σ",
+    "batch_floor": "batch floor",
+    "online_floor": "online floor",
+    "settled": "settled",
+    "changes": "changes",
+}
 
 
 def misses(by_seed: dict[int, list[dict]]) -> list[str]:
@@ -91,11 +86,13 @@ def misses(by_seed: dict[int, list[dict]]) -> list[str]:
         cells, missed = [], False
         for seed, rows in by_seed.items():
             r = next(x for x in rows if (x["run"], x["stage"]) == (run, stage))
-            allowance = abs(r["paper_error_kg"]) / 3
+            # as the target counts it (NaN: missed)
+            met = [r[f"{est}_over_paper"] <= 1 / 3 for est in ("batch", "online")]
+            missed |= not all(met)
             b, o = r["batch_error_kg"], r["online_error_kg"]
-            missed |= not (abs(b) <= allowance and abs(o) <= allowance)  # NaN: missed
             cells.append(
-                f"s{seed}: ⅓ {allowance * 1e3:4.1f} floor {r['floor_kg'] * 1e3:+5.1f} "
+                f"s{seed}: ⅓ {abs(r['paper_error_kg']) / 3 * 1e3:4.1f} "
+                f"floor {r['floor_kg'] * 1e3:+5.1f} "
                 f"batch {b * 1e3:+5.1f} online {o * 1e3:+5.1f}"
             )
         if missed:
@@ -109,12 +106,11 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="shorter stages")
     args = parser.parse_args()
     arm = ArmModel.from_urdf()
-    by_seed = {seed: seed_rows(arm, seed, args.quick) for seed in args.seeds}
-    table = {seed: counts(rows) for seed, rows in by_seed.items()}
-    names = list(next(iter(table.values())))
-    print(f"{'seed':<6}" + "".join(f"{n:>14}" for n in names))
-    for seed, c in table.items():
-        print(f"{seed:<6}" + "".join(f"{c[n]:>14d}" for n in names))
+    evaluated = {seed: seed_rows(arm, seed, args.quick) for seed in args.seeds}
+    by_seed = {seed: rows for seed, (rows, _) in evaluated.items()}
+    print(f"{'seed':<6}" + "".join(f"{head:>14}" for head in COLUMNS.values()))
+    for seed, (_, c) in evaluated.items():
+        print(f"{seed:<6}" + "".join(f"{c[key]:>14d}" for key in COLUMNS))
     n = len(next(iter(by_seed.values())))
     print(f"(of {n} stages; settled of the load changes)")
     print("stages missing ⅓ of the paper's error on some seed [g]:")

@@ -27,7 +27,7 @@ import numpy as np
 
 from cosim import Scenario, Stage, paper_series, paper_servos, simulate
 from cosim.demo import run_demo
-from cosim.evaluation import measurement_noise, settled
+from cosim.evaluation import CENTRED_COM, SKIP, measurement_noise, settled
 from dynamics import ArmModel, Payload
 from estimator import BatchEstimator, cramer_rao_bound
 
@@ -116,21 +116,21 @@ def friction_floor(arm, scenario, rec) -> list[tuple[str, float]]:
 
     The servos' exact calibration (gain, offset, back-EMF; no direction
     term) and a 20 mN·m friction band, on each stage's settled part, the
-    payload centred as in the evaluation: on a still UAV what is left is
-    what the servos' held friction and hunting put in the readings, which no
-    calibration removes (on a moving one the model's errors in the motion
-    too). ``rec`` simulated with the paper's servos (here: the demo's run
-    A0-90, seed 0). Returns (stage name, error [kg]) per stage.
+    payload centred, as ``cosim.evaluation.evaluate`` fits it: on a still
+    UAV what is left is what the servos' held friction and hunting put in
+    the readings, which no calibration removes (on a moving one the model's
+    errors in the motion too). ``rec`` simulated with the paper's servos.
+    Returns (stage name, error [kg]) per stage.
     """
     servos = paper_servos()
     cal = {
         name: replace(s.exact_calibration(), friction=0.02)
         for name, s in zip(arm.joint_names, servos, strict=True)
     }
-    batch = BatchEstimator(arm, cal, com_bounds=((0.0, 0.0),) * 3)
+    batch = BatchEstimator(arm, cal, com_bounds=CENTRED_COM)
     out = []
     for k, stage in enumerate(scenario.stages):
-        fit = batch.fit(rec.select(settled(scenario, rec, 2.0, k)))
+        fit = batch.fit(rec.select(settled(scenario, rec, SKIP, k)))
         out.append((stage.name, fit.mass - stage.payload_mass))
     return out
 

@@ -117,17 +117,20 @@ def _cell(value: float) -> str:
 def dither_lead(rows) -> str:
     """The MX-28's held friction against the AX-18A's ``high`` fraction.
 
-    ``rows``: (run name, mass [kg], high (nq,), held (nq,) [N·m]) per stage;
-    the loaded stages where the AX-18A (joint 2) shows two ticks are used.
+    ``rows``: (from the calibration runs?, mass [kg], high (nq,), held (nq,)
+    [N·m]) per stage; the loaded stages where the AX-18A (joint 2) shows two
+    ticks are used.
     Returns lines: the correlation over them, the line ``held ≈ a + b·high``
     fitted on the calibration runs' stages, and its rms on the others [mN·m]
     beside that of the calibration runs' mean (what a constant direction
     term predicts).
     """
-    used = [(n, h[1], d[0] * 1e3) for n, m, h, d in rows if m > 0 and h[1] == h[1]]
-    name = np.array([n for n, *_ in used])
-    high, held = (np.array([u[i] for u in used]) for i in (1, 2))
-    cal = np.char.startswith(name, "cal")
+    used = [
+        (is_cal, high[1], held[0] * 1e3)
+        for is_cal, mass, high, held in rows
+        if mass > 0 and not np.isnan(high[1])
+    ]
+    cal, high, held = (np.array([u[i] for u in used]) for i in range(3))
     line = np.polyfit(high[cal], held[cal], 1)
     other = ~cal
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
@@ -149,13 +152,13 @@ def main() -> None:
     arm = ArmModel.from_urdf()
     servos = paper_servos()
     exact = [s.exact_calibration() for s in servos]
-    calibration = calibration_runs(arm, servos)
-    fitted = calibration_list(arm, fit_calibration(arm, servos, runs=calibration))
+    cal_runs = calibration_runs(arm, servos)
+    fitted = calibration_list(arm, fit_calibration(arm, servos, runs=cal_runs))
     print(
         f"{'run':14s} {'load':>5s}  {'ticks':>5s}  {'high':>9s}  {'d':>10s}  "
         f"{'held [mN·m]':>13s}  {'left [mN·m]':>13s}"
     )
-    runs = [(f"cal {i}", r) for i, r in enumerate(calibration)]
+    runs = [(f"cal {i}", r) for i, r in enumerate(cal_runs)]
     for i, (name, scenario) in enumerate(paper_series().items()):
         if name.startswith("A"):
             rec = simulate(scenario, arm, seed=i)
@@ -167,7 +170,7 @@ def main() -> None:
     rows = []
     for name, rec in runs:
         for mass, ticks, high, side, held, left in stage_rows(arm, rec, exact, fitted):
-            rows.append((name, mass, high, held))
+            rows.append((name.startswith("cal "), mass, high, held))
             print(
                 f"{name:14s} {mass * 1e3:4.0f}g  {ticks[0]:2d} {ticks[1]:2d}  "
                 f"{_cell(high[0])} {_cell(high[1])}  "

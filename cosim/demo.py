@@ -17,18 +17,18 @@ import statistics
 import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from dynamics import ArmModel
-from estimator import CalibrationResult, PaperRun, PayloadEstimate, Recording
+from estimator import PaperRun, PayloadEstimate, Recording
 
 from .evaluation import StageResult, estimate_runs, evaluate, fit_calibration
 from .figures import plot_run
 from .scenario import Scenario
 from .scenarios import paper_series
-from .servo_model import ServoModel, paper_servos
+from .servo_model import paper_servos
 from .simulation import simulate
 
 #: Stage length of the quick runs [s]: series A and C, series B.
@@ -81,7 +81,8 @@ def demo_series(quick: bool = False) -> dict[str, Scenario]:
     """The paper's six runs; ``quick``: the same runs with shorter stages.
 
     Quick stages last :data:`QUICK_STAGE` s (series A, C) and
-    :data:`QUICK_STAGE_B` s (series B) instead of 10 s (A, B) and 15 s (C).
+    :data:`QUICK_STAGE_B` s (series B) instead of
+    :func:`~cosim.scenarios.paper_series`' defaults.
     """
     if not quick:
         return paper_series()
@@ -202,49 +203,54 @@ def load_changes(rows: list[dict[str, object]]) -> list[dict[str, object]]:
     return changes
 
 
-def format_targets(results: list[StageResult]) -> str:
-    """The targets as counts: errors against the paper's, settling after a change.
+def target_counts(results: list[StageResult]) -> dict[str, float]:
+    """The targets as counts over ``results`` (each run's stages in order).
 
-    A stage's error meets the target at ≤ ⅓ of the paper algorithm's
-    (:func:`summary`); settling is counted after each :func:`load_changes`
-    (``results`` in stage order). Beside them, not a target: the stages
-    where an estimator's error is within twice the std it reports (is its
-    uncertainty honest?).
+    Keys: ``stages``; ``batch`` and ``online``, the stages whose error is at
+    most ⅓ of the paper algorithm's (:func:`summary`); ``batch_2σ`` and
+    ``online_2σ``, the stages whose error lies within twice the std that
+    estimator reports (not a target: is its uncertainty honest?);
+    ``changes``, the :func:`load_changes`; ``settled``, those after which
+    the online estimate settles to 5 % within :data:`SETTLING_TARGET`;
+    ``median_settling`` [s] over them (never settling counts as ∞). A NaN
+    error or std counts as a miss.
     """
     rows = summary(results)
-    n = len(rows)
-    batch = sum(r["batch_over_paper"] <= 1 / 3 for r in rows)
-    online = sum(r["online_over_paper"] <= 1 / 3 for r in rows)
-    covered = {
-        label: sum(
-            abs(r.error) <= 2 * r.reported_std  # NaN: not covered
-            for r in results
-            if r.estimator == label
+    counts: dict[str, float] = {"stages": len(rows)}
+    for label in ("batch", "online"):
+        counts[label] = sum(r[f"{label}_over_paper"] <= 1 / 3 for r in rows)
+        counts[f"{label}_2σ"] = sum(
+            abs(r.error) <= 2 * r.reported_std for r in results if r.estimator == label
         )
-        for label in ("batch", "online")
-    }
     settling = [r["online_settling_s"] for r in load_changes(rows)]
     settling = [math.inf if math.isnan(x) else x for x in settling]
-    fast = sum(x <= SETTLING_TARGET for x in settling)
-    median = statistics.median(settling) if settling else math.nan
+    counts["changes"] = len(settling)
+    counts["settled"] = sum(x <= SETTLING_TARGET for x in settling)
+    counts["median_settling"] = statistics.median(settling) if settling else math.nan
+    return counts
+
+
+def format_targets(results: list[StageResult]) -> str:
+    """The :func:`target_counts` of ``results`` as lines of text."""
+    c = target_counts(results)
+    n = c["stages"]
     return "\n".join(
         [
             "Targets",
-            f"  error ≤ ⅓ of the paper's: batch {batch}/{n} stages, "
-            f"online {online}/{n}",
+            f"  error ≤ ⅓ of the paper's: batch {c['batch']}/{n} stages, "
+            f"online {c['online']}/{n}",
             f"  online settling to 5 % within {SETTLING_TARGET} s: "
-            f"{fast}/{len(settling)} load changes (median {median:.2f} s)",
-            f"  (error within 2σ of its own std: batch {covered['batch']}/{n} "
-            f"stages, online {covered['online']}/{n})",
+            f"{c['settled']}/{c['changes']} load changes "
+            f"(median {c['median_settling']:.2f} s)",
+            f"  (error within 2σ of its own std: batch {c['batch_2σ']}/{n} "
+            f"stages, online {c['online_2σ']}/{n})",
         ]
     )
 
 
 def evaluate_series(
     arm: ArmModel,
-    servos: Sequence[ServoModel],
-    calibration: CalibrationResult,
-    runs: dict[str, Scenario],
+    quick: bool = False,
     seed: int = 0,
     progress: Callable[[str], object] = print,
 ) -> Iterator[
@@ -256,13 +262,19 @@ def evaluate_series(
         list[StageResult],
     ]
 ]:
-    """Simulate and evaluate ``runs`` one by one, as the demo does.
+    """What the demo evaluates: the paper's runs, one by one.
 
-    Run i is simulated with seed ``seed + i``. Yields, per run, its name, its
-    scenario, the recording, :func:`~cosim.evaluation.estimate_runs` of it
-    and its :func:`~cosim.evaluation.evaluate` rows; ``progress`` is told
-    each run's simulation time.
+    Fits the servo calibration on runs seeded ``1000 + seed``, then
+    simulates run i of :func:`demo_series` (``quick``) with seed ``seed + i``
+    and the paper's servos. Yields, per run, its name, its scenario, the
+    recording, :func:`~cosim.evaluation.estimate_runs` of it and its
+    :func:`~cosim.evaluation.evaluate` rows; ``progress`` is told of the
+    calibration and of each run's simulation time.
     """
+    servos = paper_servos()
+    progress(f"fitting the servo calibration on separate runs (seed {1000 + seed})")
+    calibration = fit_calibration(arm, servos, seed=1000 + seed)
+    runs = demo_series(quick)
     for i, (name, scenario) in enumerate(runs.items()):
         t0 = time.perf_counter()
         rec = simulate(scenario, arm, servos, seed=seed + i)
@@ -305,13 +317,9 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryFile(dir=out):  # fail now, not after the simulations
         pass
-    arm, servos = ArmModel.from_urdf(), paper_servos()
-    progress(f"fitting the servo calibration on separate runs (seed {1000 + seed})")
-    calibration = fit_calibration(arm, servos, seed=1000 + seed)
     results: list[StageResult] = []
     figures: list[Path] = []
-    runs = demo_series(quick)
-    series = evaluate_series(arm, servos, calibration, runs, seed, progress)
+    series = evaluate_series(ArmModel.from_urdf(), quick, seed, progress)
     for name, scenario, rec, estimates, run_results in series:
         results += run_results
         paper, online = estimates

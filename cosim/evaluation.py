@@ -36,6 +36,12 @@ CALIBRATION_POSES = ((30, 60), (60, 30), (20, 100), (70, -20))
 CALIBRATION_MASSES = (0.1, 0.2, 0.3)
 #: Settling tolerance: 5 % of the load, at least this [kg].
 SETTLE_FLOOR = 0.005
+#: Seconds at the start of each stage that the statistics leave out [s].
+SKIP = 2.0
+#: The batch fit's centre-of-mass box [m, tool frame] given the paper's
+#: assumption (the object at the grasp point), and without it.
+CENTRED_COM = ((0.0, 0.0),) * 3
+FREE_COM = ((-0.15, 0.15),) * 3
 
 
 @dataclass(frozen=True)
@@ -90,7 +96,7 @@ def calibration_runs(arm: ArmModel, servos, seed: int = 1000, stage_duration=5.0
     for i, pose in enumerate(CALIBRATION_POSES):
         scenario = series_a(pose, CALIBRATION_MASSES, stage_duration=stage_duration)
         rec = simulate(scenario, arm, servos, seed=seed + i)
-        runs.append(rec.select(settled(scenario, rec, skip=2.0)))
+        runs.append(rec.select(settled(scenario, rec, skip=SKIP)))
     return runs
 
 
@@ -159,7 +165,7 @@ def evaluate(
     calibration: CalibrationResult,
     noise_std=None,
     *,
-    skip: float = 2.0,
+    skip: float = SKIP,
     centred: bool = True,
     runs=None,
 ) -> list[StageResult]:
@@ -183,7 +189,7 @@ def evaluate(
     """
     if noise_std is None:
         noise_std = calibration.noise_std
-    com_bounds = ((0.0, 0.0),) * 3 if centred else ((-0.15, 0.15),) * 3
+    com_bounds = CENTRED_COM if centred else FREE_COM
     if runs is None:
         runs = estimate_runs(rec, arm, calibration, noise_std, centred)
     paper, online = runs

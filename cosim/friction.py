@@ -37,7 +37,10 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
 
     Returns:
         (friction torque (nq,) [N·m], velocities after the step (nq,)
-        [rad/s], which joints friction holds at rest (nq,) bool).
+        [rad/s], which joints friction holds at rest (nq,) bool). On a step
+        where a sliding joint stops, the friction is the one consistent
+        with the velocities returned (``M (v_next − free) / dt``), the
+        stop's coupling into the other joints included.
     """
     inverse = _inverse(mass)
     free = v + dt * (inverse @ force)  # velocities with no friction

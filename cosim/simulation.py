@@ -93,7 +93,9 @@ def simulate(
 
     Raises:
         ScenarioError: A pose outside the joint limits, servos that do not
-            match the arm, or an arm whose non-zero armature differs from the
+            match the arm, servos on different supplies, a ``read_jitter``
+            not below the read period, a ``step`` outside (0, half the read
+            period], or an arm whose non-zero armature differs from the
             servos' rotor inertia — before anything is simulated.
     """
     arm = ArmModel.from_urdf() if arm is None else arm
@@ -110,6 +112,13 @@ def simulate(
         )
     if not (np.isfinite(step) and 0 < step <= 0.5 / scenario.rate):
         raise ScenarioError("step", step, f"must be in (0, {0.5 / scenario.rate}] s")
+    jitter = np.array([s.read_jitter for s in servos])
+    if jitter.max() >= 1.0 / scenario.rate:
+        raise ScenarioError(
+            "servo.read_jitter",
+            float(jitter.max()),
+            f"must be below the read period {1.0 / scenario.rate} s",
+        )
     plant = ArmPlant(_with_rotor_inertia(arm, servos))
     controller = ServoController(servos)
     specs = [s.spec for s in servos]
@@ -133,13 +142,6 @@ def simulate(
     starts = scenario.starts
     ends = list(starts[1:])
     latency = np.array([s.latency for s in servos])  # each servo's own [s]
-    jitter = np.array([s.read_jitter for s in servos])
-    if jitter.max() >= 1.0 / scenario.rate:
-        raise ScenarioError(
-            "servo.read_jitter",
-            float(jitter.max()),
-            f"must be below the read period {1.0 / scenario.rate} s",
-        )
     # the last steps (_Step), for the readings' jitter and latency
     history: deque = deque(
         maxlen=int(np.ceil((latency.max() + jitter.max()) / step)) + 2
