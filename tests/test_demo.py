@@ -6,11 +6,18 @@ import csv
 import dataclasses
 import time
 
+import numpy as np
 import pytest
 
 from cosim import paper_series
 from cosim.cli import main
-from cosim.demo import TABLE_ONE_COLUMNS, demo_series, load_changes, run_demo
+from cosim.demo import (
+    TABLE_ONE_COLUMNS,
+    demo_series,
+    format_targets,
+    load_changes,
+    run_demo,
+)
 from cosim.evaluation import StageResult
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -134,16 +141,37 @@ def test_targets_count_every_stage_and_each_load_change(demo):
     assert f"batch {batch}/{len(rows)} stages, online {online}/{len(rows)}" in text
     # series A adds three loads at each of three poses, series C one; B none
     assert "/10 load changes" in text
-    results = demo[0].results
-    covered = [
-        sum(abs(r.error) <= 2 * r.reported_std for r in results if r.estimator == e)
-        for e in ("batch", "online")
-    ]
-    assert any(
-        f"batch {covered[0]}/{len(rows)} stages, online {covered[1]}/{len(rows)})"
-        in line
-        for line in lines
+
+
+def _stage(estimator, stage, error, std):
+    """A stage of 0.2 kg, estimated ``error`` [kg] off with std ``std`` [kg]."""
+    return StageResult(
+        run="run",
+        stage=stage,
+        estimator=estimator,
+        truth=0.2,
+        mean=0.2 + error,
+        error=error,
+        rel_error=error / 0.2,
+        std_direct=np.nan,
+        std_settled=np.nan,
+        settling_time=0.0,
+        reported_std=std,
+        crb_std=0.001,
     )
+
+
+def test_the_targets_count_an_honest_sigma_and_a_miss_where_nan():
+    # three stages, each with the paper's error 30 mg: batch at 1.9σ, 2.5σ
+    # and NaN, online at 1σ, 2.1σ and 3σ; every error under a third of 30
+    results = []
+    for k, (b, o) in enumerate([(1.9, 1.0), (2.5, 2.1), (np.nan, 3.0)]):
+        results.append(_stage("paper", f"s{k}", 0.03, np.nan))
+        results.append(_stage("batch", f"s{k}", 0.001 * b, 0.001))
+        results.append(_stage("online", f"s{k}", 0.001 * o, 0.001))
+    text = format_targets(results)
+    assert "batch 1/3 stages, online 1/3)" in text  # within 2σ
+    assert "batch 2/3 stages, online 3/3" in text  # ⅓ of the paper's; NaN misses
 
 
 def test_a_load_change_is_a_new_mass_within_one_run():
@@ -155,3 +183,17 @@ def test_a_load_change_is_a_new_mass_within_one_run():
     # B's first stage is no change (nothing before it in B); A's last is,
     # against A's last mass seen (0.1 kg), not B's
     assert [r["stage"] for r in load_changes(rows)] == ["1", "4", "5"]
+
+
+def test_demo_command_passes_quick_and_seed_on(monkeypatch, tmp_path):
+    import cosim.demo
+
+    seen = {}
+
+    def record(out_dir, *, quick=False, seed=0, progress=print):
+        seen.update(out=out_dir, quick=quick, seed=seed)
+        return cosim.demo.DemoResult([], [], [], 0.0)
+
+    monkeypatch.setattr(cosim.demo, "run_demo", record)
+    assert main(["demo", "--quick", "--seed", "7", "--out", str(tmp_path)]) == 0
+    assert seen == {"out": str(tmp_path), "quick": True, "seed": 7}

@@ -422,7 +422,7 @@ def test_a_shaking_uav_takes_the_frictions_side_away(paper_arm):
         # of the 13–19 g the direction term would add
         assert abs(fit.mass - PAYLOAD.mass) < 0.003
     # given the noise, the shaking samples' residuals (±coulomb) are what the
-    # band says: χ²/dof 0.92 (with coulomb² left out of the band, ~75); the
+    # band says: χ²/dof 0.92 (with coulomb² left out of the band, 10.7); the
     # sag before them, where d = 0 for its first 6 mrad, is left out
     shaken = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED)
     assert shaken.fit(rec.select(rec.t >= 0.5)).extras["chi2_per_dof"] < 1.5
@@ -480,6 +480,10 @@ def test_still_samples_after_shaking_are_a_new_friction_draw(paper_arm):
     assert abs(last.mass - PAYLOAD.mass) < 3 * last.mass_std
     fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
     assert abs(fit.mass - PAYLOAD.mass) < 3 * fit.mass_std
+    # and its residuals are what its noise model says (0.88–0.98 on seeds
+    # 5–7; 4.8 with the still samples after shaking read as the draw before,
+    # which also triples σ, so that the check above alone would still pass)
+    assert fit.extras["chi2_per_dof"] < 1.5
 
 
 def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
@@ -510,7 +514,8 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
     side = np.sign(v)
     turning = np.abs(v) < 1e-9
     side[turning] = np.sign(np.roll(v, 1, axis=0))[turning]
-    reading = torque + coulomb * side
+    side_true = side
+    reading = torque + coulomb * side_true
     base = np.array([b.as_vector() for b in bases])
     rec = Recording(t, q, reading, v=v, a=a, base=base)
     side, unknown = friction_side(rec)
@@ -531,6 +536,21 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
     # online filter: 0.1 g bounds both
     for estimate in (fit, online):
         assert abs(estimate.mass - PAYLOAD.mass) < 1e-4
+    # the online filter takes the side from v, not from the travel: with the
+    # angles read as held still (the same v, a and friction; no travel, so
+    # no last motion to lean on) it is as exact (−1.9 g with the side from
+    # the last motion alone)
+    held = np.tile(q.mean(axis=0), (len(t), 1))
+    torque_held = np.array(
+        [
+            paper_arm.joint_torques(*x, base=b, payload=PAYLOAD)
+            for *x, b in zip(held, v, a, bases, strict=True)
+        ]
+    )
+    still = OnlineEstimator(paper_arm, cal, **tuning).run(
+        Recording(t, held, torque_held + coulomb * side_true, v=v, a=a, base=base)
+    )[-1]
+    assert abs(still.mass - PAYLOAD.mass) < 1e-4
     # the same data without the speeds (the accelerations kept): no joint
     # slides, the side is unknown under the shaking, and the friction,
     # correlated with the load, is read as mass

@@ -175,7 +175,8 @@ def test_a_held_servo_reads_its_duty_step_not_the_load(paper_arm):
     weighs = paper_arm.joint_torques(q, payload=Payload(0.146)) - (
         paper_arm.joint_torques(q, payload=Payload(0.134))
     )
-    np.testing.assert_allclose(carried, weighs, rtol=0.05)
+    # 1 %: a tick (1.5 mrad) of the true angles is 0.15 % of the torque here
+    np.testing.assert_allclose(carried, weighs, rtol=0.01)
     assert np.all(weighs > 0.010)
 
 
@@ -279,7 +280,9 @@ def test_reads_meet_the_control_loop_at_random_phases(paper_arm):
         # the levels are 32 units apart, the noise a unit
         upper.append(np.mean(load > load.min() + 16))
     assert upper[0] == 0.0  # locked: one level (the reads' minimum is in it)
-    assert 0.2 < upper[1] < 0.8  # random phases: both, each in a good share
+    # random phases over two loop steps: each level half the time, to the
+    # binomial spread of the 100 reads (0.05): 4 of it
+    assert abs(upper[1] - 0.5) < 0.2
 
 
 def test_read_jitter_must_stay_within_a_read_period(paper_arm):
