@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,14 +99,19 @@ class BaseMotion:
 
     def __post_init__(self) -> None:
         quat = _normalised_quaternion("base.orientation_xyzw", self.orientation_xyzw)
+        names = ("angular_velocity", "angular_acceleration", "linear_acceleration")
+        vectors = [as_vector(f"base.{n}", getattr(self, n), 3) for n in names]
+        self._fill(quat, *vectors, quaternion_xyzw_to_matrix(quat))
+
+    def _fill(self, quat, omega, alpha, accel, rotation) -> None:
+        """Set every field from checked values (``rotation``: ``quat``'s)."""
         set_ = object.__setattr__
         set_(self, "orientation_xyzw", frozen(quat))
-        for name in ("angular_velocity", "angular_acceleration", "linear_acceleration"):
-            set_(self, name, frozen(as_vector(f"base.{name}", getattr(self, name), 3)))
-        rotation = frozen(quaternion_xyzw_to_matrix(quat))
-        set_(self, "rotation", rotation)
-        accel_mount = frozen(rotation.T @ self.linear_acceleration)
-        set_(self, "linear_acceleration_mount", accel_mount)
+        set_(self, "angular_velocity", frozen(omega))
+        set_(self, "angular_acceleration", frozen(alpha))
+        set_(self, "linear_acceleration", frozen(accel))
+        set_(self, "rotation", frozen(rotation))
+        set_(self, "linear_acceleration_mount", frozen(rotation.T @ accel))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, BaseMotion):
@@ -192,6 +198,56 @@ class BaseMotion:
             vec[ANGULAR_ACCELERATION],
             vec[LINEAR_ACCELERATION],
         )
+
+    @classmethod
+    def from_rows(cls, rows: object) -> Iterator[BaseMotion]:
+        """One motion per row of an (N, 13) array of :meth:`as_vector` rows.
+
+        The same motions as :meth:`from_vector` row by row, bit for bit, but
+        the rows are checked and their rotations computed in one pass over
+        the array: for a whole recording of IMU rows, where building each
+        motion on its own costs twice the arm model's call. The motions are
+        made as they are iterated (a recording's worth is not held).
+
+        Raises:
+            InvalidInput: Not (N, 13), a NaN/inf entry, or a quaternion that
+                is not close to unit norm (naming its row).
+        """
+        try:
+            arr = np.asarray(rows, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInput("base", rows, "is not numeric") from exc
+        if arr.ndim != 2 or arr.shape[1] != BASE_SIZE:
+            raise InvalidInput("base", arr.shape, f"must be (N, {BASE_SIZE}) rows")
+        if not np.isfinite(arr).all():
+            raise InvalidInput("base", rows, "holds NaN or inf")
+        quats = arr[:, ORIENTATION]
+        # each row's norm as _normalised_quaternion takes it (bit for bit)
+        norms = np.array([np.linalg.norm(quat) for quat in quats])
+        bad = np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE)
+        if bad.size:
+            k = int(bad[0])
+            raise InvalidInput(
+                f"base[{k}].orientation_xyzw",
+                quats[k],
+                f"quaternion (x, y, z, w) has norm {norms[k]:.6g}; "
+                f"expected 1 within {QUATERNION_NORM_TOLERANCE}",
+            )
+        quats = quats / norms[:, None]
+        # the same formula elementwise: (3, 3, N) → (N, 3, 3)
+        rotations = np.ascontiguousarray(
+            np.moveaxis(np.array(rotation_rows(*quats.T)), 2, 0)
+        )
+        for k in range(len(arr)):
+            motion = object.__new__(cls)
+            motion._fill(
+                quats[k],
+                arr[k, ANGULAR_VELOCITY].copy(),
+                arr[k, ANGULAR_ACCELERATION].copy(),
+                arr[k, LINEAR_ACCELERATION].copy(),
+                rotations[k],
+            )
+            yield motion
 
     @property
     def gravity_in_mount(self) -> np.ndarray:

@@ -11,13 +11,14 @@ function of θ = (m, cx, cy, cz): ``π(θ) = [m, m c, m (|c|² 1 − c cᵀ)]``.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
-from dynamics import ArmModel
+from dynamics import ArmModel, BaseMotion
 from dynamics.exceptions import InvalidInput
 from dynamics.servo import ServoCalibration
 
@@ -118,15 +119,13 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
     n = len(recording)
     regressor = np.empty((n, arm.nq, 10))
     arm_torque = np.empty((n, arm.nq))
-    # building a BaseMotion (its checks, its rotation) costs twice the model
-    # call: a sample whose motion is the previous sample's (a hovering UAV's,
-    # all of them) reuses it
-    base, motion = recording.base, None
-    for k in range(n):
-        if motion is None or (
-            base is not None and not np.array_equal(base[k], base[k - 1])
-        ):
-            motion = recording.base_motion(k)
+    # the base rows' motions made in one pass (one at a time they cost twice
+    # the model call); without base rows, the one hover motion
+    if recording.base is None:
+        motions = itertools.repeat(BaseMotion.hover(), n)
+    else:
+        motions = BaseMotion.from_rows(recording.base)
+    for k, motion in enumerate(motions):
         args = (
             recording.q[k],
             recording.velocity(k),

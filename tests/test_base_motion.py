@@ -106,3 +106,44 @@ def test_values_are_read_only():
     base = BaseMotion.tilted(0.1, 0.0)
     with pytest.raises(ValueError):
         base.orientation_xyzw[0] = 1.0
+
+
+FIELDS = (
+    "orientation_xyzw",
+    "angular_velocity",
+    "angular_acceleration",
+    "linear_acceleration",
+    "rotation",
+    "linear_acceleration_mount",
+)
+
+
+def test_rows_make_the_motions_from_vector_makes_bit_for_bit():
+    rng = np.random.default_rng(4)
+    quats = rng.normal(size=(200, 4))
+    # unit to within the tolerance that is normalised away
+    quats *= (1 + rng.uniform(-5e-4, 5e-4, size=(200, 1))) / np.linalg.norm(
+        quats, axis=1, keepdims=True
+    )
+    rows = np.column_stack([quats, rng.normal(size=(200, 9))])
+    motions = list(BaseMotion.from_rows(rows))
+    assert len(motions) == len(rows)
+    for motion, row in zip(motions, rows, strict=True):
+        alone = BaseMotion.from_vector(row)
+        for name in FIELDS:
+            np.testing.assert_array_equal(getattr(motion, name), getattr(alone, name))
+            assert not getattr(motion, name).flags.writeable
+
+
+def test_bad_rows_name_what_is_wrong():
+    rows = np.tile(BaseMotion.hover().as_vector(), (5, 1))
+    with pytest.raises(InvalidInput, match=r"\(N, 13\)"):
+        list(BaseMotion.from_rows(rows[:, :12]))
+    nan = rows.copy()
+    nan[2, 5] = np.nan
+    with pytest.raises(InvalidInput, match="NaN"):
+        list(BaseMotion.from_rows(nan))
+    scaled = rows.copy()
+    scaled[3, :4] *= 1.1
+    with pytest.raises(InvalidInput, match=r"base\[3\].*norm 1\.1"):
+        list(BaseMotion.from_rows(scaled))
