@@ -2,10 +2,11 @@
 
 ``skyscale model`` summarises an arm and tabulates its static joint torques
 at the paper's poses, with and without a payload; ``skyscale fit`` estimates
-the payload of a saved :class:`estimator.Recording`; ``skyscale calibrate``
-fits servo calibrations from recordings with known payloads; ``skyscale
-demo`` simulates the paper's six runs and writes tables and figures
-(:mod:`cosim.demo`).
+the payload of a saved :class:`estimator.Recording`; ``skyscale calibrate
+RUN.npz ... -o CAL.json`` fits servo calibrations from recordings with known
+payloads (an output never replaces an input or a file of another kind:
+:mod:`cosim.output_files`); ``skyscale demo`` simulates the paper's six
+runs and writes tables and figures (:mod:`cosim.demo`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from estimator import (
 )
 
 from .exceptions import CosimError
+from .output_files import check_output
 
 #: The paper's experiment poses, POS(joint 1 [°], joint 2 [°]).
 PAPER_POSES = ((0.0, 90.0), (45.0, 45.0), (90.0, 0.0))
@@ -142,13 +144,13 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
+    out = check_output(args.output, "calibration", args.recordings)
     arm = _arm(args)
     servos = (
         None if args.servos is None else [s.strip() for s in args.servos.split(",")]
     )
     recordings = [Recording.load(path) for path in args.recordings]
     result = calibrate(arm, recordings, servos=servos)
-    result.save(args.out)
     for name, cal in result.calibrations.items():
         print(
             f"{name:<12} gain {cal.gain:.4f}  direction {cal.direction:+d}  "
@@ -156,7 +158,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
             f"damping {cal.damping:.4f} N·m·s/rad"
         )
     print(f"cross-validated RMS error per joint [N·m]: {np.round(result.cv_rms, 5)}")
-    print(f"wrote {args.out}")
+    result.save(out)
+    print(f"wrote {out}")
     return 0
 
 
@@ -185,6 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="skyscale",
         description="Weigh what a drone's arm is holding.",
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error"
     )
     sub = parser.add_subparsers(dest="command", required=True)
     model = sub.add_parser("model", help="summarise an arm and its static torques")
@@ -220,8 +226,14 @@ def build_parser() -> argparse.ArgumentParser:
     fit.set_defaults(run=_cmd_fit)
 
     cal = sub.add_parser("calibrate", help="fit servo calibrations from known payloads")
-    cal.add_argument("out", help="calibration JSON file to write")
     cal.add_argument("recordings", nargs="+", help=".npz recordings with truth['mass']")
+    cal.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="calibration JSON file to write (never one of the recordings; an "
+        "existing file is replaced only if it is a calibration)",
+    )
     _add_arm_options(cal)
     cal.add_argument(
         "--servos",
@@ -256,6 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.run(args)
     except (CosimError, DynamicsError, EstimatorError, ValueError, OSError) as exc:
+        if args.debug:
+            raise
         print(f"skyscale: {exc}", file=sys.stderr)
         return 2
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dynamics import ArmModel
+from dynamics.atomic_file import atomic_write
 from estimator import PaperRun, PayloadEstimate, Recording
 
 from .evaluation import StageResult, estimate_runs, evaluate, fit_calibration
@@ -141,7 +142,7 @@ def summary(results: list[StageResult]) -> list[dict[str, object]]:
 
 
 def _write_csv(path: Path, columns, rows) -> Path:
-    with path.open("w", newline="") as f:
+    with atomic_write(path, newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(columns))
         writer.writeheader()
         writer.writerows(rows)

@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from dynamics.atomic_file import atomic_write
 from estimator import PaperRun, PayloadEstimate, Recording
 
 from .scenario import Scenario
@@ -141,6 +142,7 @@ def plot_run(
     ax.set_title(name)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.92), fontsize=8, ncol=2)
-    fig.savefig(path, dpi=DPI)
+    with atomic_write(path, "wb") as f:
+        fig.savefig(f, dpi=DPI, format=Path(path).suffix.lstrip(".") or "png")
     fig.clear()  # a bare Figure is not in pyplot's registry: nothing to close
     return path

@@ -46,6 +46,8 @@ from pathlib import Path
 
 import yaml
 
+from dynamics.atomic_file import atomic_write
+
 from .exceptions import ScenarioError
 from .scenario import DIRECTIONS, BaseOscillation, BaseTilt, Scenario, Stage
 from .scenario_fields import renamed
@@ -169,7 +171,8 @@ def save_scenario(scenario: Scenario, path: str | Path) -> None:
         allow_unicode=True,
         default_flow_style=None,
     )
-    Path(path).write_text(text, encoding="utf-8")
+    with atomic_write(path) as f:
+        f.write(text)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -22,6 +22,7 @@ import numpy as np
 import yourdfpy
 from lxml import etree
 
+from .atomic_file import atomic_write
 from .exceptions import InvalidInput
 from .resources import PAPER_ARM, PAPER_ARM_ON_QUADROTOR, example_robot_data_urdf
 from .servo import SERVOS
@@ -302,7 +303,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.directory.mkdir(parents=True, exist_ok=True)
     for name, text in shipped_files().items():
-        (args.directory / name).write_text(text)
+        with atomic_write(args.directory / name) as f:
+            f.write(text)
         print(f"wrote {args.directory / name}")
     return 0
 

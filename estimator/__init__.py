@@ -7,7 +7,13 @@
 from .batch_estimator import BatchEstimator
 from .calibration import CalibrationResult, calibrate
 from .cramer_rao import cramer_rao_bound
-from .exceptions import BadSample, BadShape, EstimatorError, NotEnoughData
+from .exceptions import (
+    BadSample,
+    BadShape,
+    EstimatorError,
+    NotEnoughData,
+    RecordingFileError,
+)
 from .online_estimator import OnlineEstimator
 from .online_tuning import OnlineTuning
 from .paper_estimator import PaperEstimator, PaperOutput, PaperRun
@@ -29,6 +35,7 @@ __all__ = [
     "PaperRun",
     "PayloadEstimate",
     "Recording",
+    "RecordingFileError",
     "calibrate",
     "cramer_rao_bound",
 ]

@@ -60,3 +60,17 @@ class NotEnoughData(EstimatorError, ValueError):
         self.detail = detail
         extra = f": {detail}" if detail else ""
         super().__init__(f"need at least {needed} usable samples, got {got}{extra}")
+
+
+class RecordingFileError(EstimatorError, ValueError):
+    """A file cannot be read as a :class:`~estimator.Recording`.
+
+    Attributes:
+        path: The file.
+        reason: What is wrong with it, in words.
+    """
+
+    def __init__(self, path, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")

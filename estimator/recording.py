@@ -14,6 +14,7 @@ from dynamics.servo import LOAD_LIMIT, ServoSpec
 
 from .exceptions import BadSample, BadShape
 from .motion import motion_direction
+from .recording_file import load_recording, save_recording
 from .servo_readings import decode_readings
 
 #: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.
@@ -299,63 +300,25 @@ class Recording:
 
     # ------------------------------------------------------------ save / load
     def save(self, path: str | Path) -> None:
-        """Write to ``.npz``, one array per field (``truth_<key>``, ``raw_<key>``).
+        """Write to a ``.npz`` file (the format: :mod:`estimator.recording_file`).
 
-        The ``dropped`` report of :meth:`from_raw` is written as three
-        columns (index, field, reason) and read back as it was.
+        ``path`` is used as it is (no suffix added); an existing file is
+        replaced only by the complete new one.
 
         Raises:
-            BadShape: Another ``raw`` entry holds Python objects, which the
-                file could not give back (nothing is written).
+            BadShape: A ``raw`` entry holds Python objects, which the file
+                could not give back (nothing is written).
         """
-        arrays = {
-            "t": self.t,
-            "q": self.q,
-            "tau": self.tau,
-            "saturated": self.saturated,
-            "last_motion": self.last_motion,
-        }
-        for name in ("v", "a", "base"):
-            if getattr(self, name) is not None:
-                arrays[name] = getattr(self, name)
-        for key, value in (self.truth or {}).items():
-            arrays[f"truth_{key}"] = value
-        for key, value in self.raw.items():
-            if key == "dropped":  # object rows: np.load refuses pickles
-                rows = np.asarray(value, dtype=object).reshape(-1, 3)
-                arrays["dropped_index"] = rows[:, 0].astype(int)
-                arrays["dropped_field"] = rows[:, 1].astype(str)
-                arrays["dropped_reason"] = rows[:, 2].astype(str)
-            elif value.dtype == object:  # np.load could not read it back
-                raise BadShape(
-                    f"raw[{key!r}]", value.shape, "a numeric array, not Python objects"
-                )
-            else:
-                arrays[f"raw_{key}"] = value
-        np.savez_compressed(path, format=np.array("skyscale-recording-1"), **arrays)
+        save_recording(self, path)
 
     @classmethod
     def load(cls, path: str | Path) -> Recording:
-        """Read a file written by :meth:`save`."""
-        with np.load(path, allow_pickle=False) as data:
-            if "format" not in data or str(data["format"]) != "skyscale-recording-1":
-                raise BadShape("format", (), "a skyscale recording (.npz from save)")
-            fields = {k: data[k] for k in data.files}
-        truth = {k[6:]: v for k, v in fields.items() if k.startswith("truth_")}
-        raw = {k[4:]: v for k, v in fields.items() if k.startswith("raw_")}
-        if "dropped_index" in fields:
-            columns = ("dropped_index", "dropped_field", "dropped_reason")
-            rows = zip(*(fields[c].tolist() for c in columns), strict=True)
-            raw["dropped"] = np.array(list(rows), dtype=object).reshape(-1, 3)
-        return cls(
-            t=fields["t"],
-            q=fields["q"],
-            tau=fields["tau"],
-            v=fields.get("v"),
-            a=fields.get("a"),
-            base=fields.get("base"),
-            truth=truth or None,
-            raw=raw,
-            saturated=fields["saturated"],
-            last_motion=fields.get("last_motion"),
-        )
+        """Read a recording file: one written by :meth:`save`, or plain arrays
+        ``t``, ``q``, ``tau`` (and the optional ones) saved with ``np.savez``.
+
+        Raises:
+            RecordingFileError: The file is not a recording; one line names
+                it and what is wrong.
+            OSError: It cannot be opened.
+        """
+        return load_recording(cls, path)

@@ -80,9 +80,10 @@ def test_calibrate_then_fit_from_files(tmp_path, capsys, paper_arm):
         main(
             [
                 "calibrate",
-                str(cal),
                 str(tmp_path / "cal0.npz"),
                 str(tmp_path / "cal1.npz"),
+                "-o",
+                str(cal),
             ]
         )
         == 0
@@ -105,11 +106,11 @@ def test_calibrate_with_servos_writes_their_back_emf(tmp_path, capsys, paper_arm
         paths.append(str(tmp_path / f"cal{i}.npz"))
         static_recording(paper_arm, poses, Payload(mass)).save(paths[-1])
     cal = tmp_path / "cal.json"
-    assert main(["calibrate", str(cal), *paths, "--servos", "MX-28, AX-18A"]) == 0
+    assert main(["calibrate", *paths, "-o", str(cal), "--servos", "MX-28, AX-18A"]) == 0
     assert f"damping {MX28.back_emf:.4f} N·m·s/rad" in capsys.readouterr().out
     loaded = CalibrationResult.load(cal)
     assert loaded["joint2"].damping == pytest.approx(AX18A.back_emf, rel=1e-9)
-    assert main(["calibrate", str(cal), *paths, "--servos", "MX-28"]) == 2
+    assert main(["calibrate", *paths, "-o", str(cal), "--servos", "MX-28"]) == 2
     assert "servos" in capsys.readouterr().err
 
 

@@ -7,7 +7,7 @@ import pytest
 from estimator_data import motion_signs
 
 from dynamics import AX18A, MX28, BaseMotion
-from estimator import BadSample, BadShape, Recording
+from estimator import BadSample, BadShape, Recording, RecordingFileError
 
 SERVOS = [MX28, AX18A]
 
@@ -161,7 +161,7 @@ def test_save_and_load_round_trip(tmp_path):
     np.testing.assert_array_equal(back.truth["mass"], rec.truth["mass"])
     np.testing.assert_array_equal(back.raw["position_ticks"], ticks)
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
-    with pytest.raises(BadShape, match="format"):
+    with pytest.raises(RecordingFileError, match="unknown array 'x'"):
         Recording.load(tmp_path / "other.npz")
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dynamics.atomic_file import atomic_write
 from dynamics.exceptions import InvalidInput
 
 from .spec import _finite, _out
@@ -139,7 +140,8 @@ class ServoCalibration:
 def save_calibration(path, calibrations: Mapping[str, ServoCalibration]) -> None:
     """Write per-joint calibrations to a JSON file.
 
-    path: File to write (overwritten).
+    path: File to write; an existing one is replaced only by the whole new
+        file (written beside it, then renamed).
     calibrations: Joint name → calibration.
     """
     joints = {}
@@ -149,7 +151,9 @@ def save_calibration(path, calibrations: Mapping[str, ServoCalibration]) -> None
             raise InvalidInput("calibrations", name, reason)
         joints[name] = calibration.to_dict()
     document = {"format": _FILE_FORMAT, "version": _FILE_VERSION, "joints": joints}
-    Path(path).write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
+    text = json.dumps(document, indent=2, allow_nan=False) + "\n"
+    with atomic_write(path) as f:
+        f.write(text)
 
 
 def load_calibration(path) -> dict[str, ServoCalibration]:
@@ -158,7 +162,12 @@ def load_calibration(path) -> dict[str, ServoCalibration]:
     path: File to read; FileNotFoundError propagates.
     Returns joint name → calibration.
     """
-    text = Path(path).read_text()
+    data = Path(path).read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        reason = "not a text file, so not a calibration (JSON) file"
+        raise InvalidInput(str(path), data[:8], reason) from None
     try:
         document = json.loads(text)
     except json.JSONDecodeError as err:
