@@ -21,3 +21,29 @@ class ScenarioError(CosimError, ValueError):
         self.value = value
         self.reason = reason
         super().__init__(f"{field}: {reason} (got {value!r})")
+
+
+class FmuError(CosimError):
+    """Base class of the FMU side's errors (:mod:`cosim.fmu`)."""
+
+
+class FmuExportError(FmuError, ValueError):
+    """An FMU cannot be exported: what and why are in the message.
+
+    Raised before anything is written to the output path.
+    """
+
+
+class CompilerNotFound(FmuError):
+    """No C compiler to build an FMU's binary with.
+
+    Attributes:
+        tried: The compiler commands looked for.
+    """
+
+    def __init__(self, tried: tuple[str, ...]) -> None:
+        self.tried = tuple(tried)
+        super().__init__(
+            "no C compiler found (tried " + ", ".join(self.tried) + "; set CC, or "
+            "install one, e.g. apt-get install gcc)"
+        )

@@ -40,6 +40,7 @@ from .payload import Payload
 
 TORQUES_NAME = "skyscale_torques"
 REGRESSOR_NAME = "skyscale_regressor"
+MASS_PROPERTIES_NAME = "skyscale_mass_properties"
 
 
 def _rotation_xyzw(quat) -> ca.SX:
@@ -104,6 +105,9 @@ class CasadiTwin:
             joint torques [N·m] and the wrench on the UAV at the mount (force
             [N], torque [N·m], mount frame), payload included.
         regressor: ``Function(q, v, a, base) → (Y (nq, 10), Y_mount (6, 10))``.
+        mass_properties: ``Function(q, pi) → (mass, com (3,))``: mass [kg]
+            and centre of mass [m, mount frame] of the arm's moving links
+            plus the payload, as :meth:`ArmModel.composite_inertia`.
     """
 
     def __init__(self, arm) -> None:
@@ -170,6 +174,7 @@ class CasadiTwin:
             )
         tau = ca.vertcat(*tau)
         wrench = -ca.vertcat(*force[1])
+        mass, com = self._mass_properties(model, frames, tool, pi)
         self.nq = n
         self.torques = ca.Function(
             TORQUES_NAME,
@@ -185,6 +190,29 @@ class CasadiTwin:
             ["q", "v", "a", "base"],
             ["Y", "Y_mount"],
         )
+        self.mass_properties = ca.Function(
+            MASS_PROPERTIES_NAME, [q, pi], [mass, com], ["q", "pi"], ["mass", "com"]
+        )
+
+    @staticmethod
+    def _mass_properties(model, frames, tool, pi):
+        """Mass [kg] and centre of mass [m, mount frame] of the moving links
+        (bodies 2 onwards: the mount's own body loads no joint) and payload."""
+        rot, pos = {1: ca.SX.eye(3)}, {1: ca.SX.zeros(3)}
+        mass, first = pi[0], ca.SX.zeros(3)
+        for i in range(2, model.njoints):
+            r, p = frames[i]
+            parent = model.parents[i]
+            rot[i] = rot[parent] @ r
+            pos[i] = pos[parent] + rot[parent] @ p
+            body = model.inertias[i]
+            mass = mass + body.mass
+            first = first + body.mass * (pos[i] + rot[i] @ ca.SX(body.lever))
+        j = tool.parentJoint
+        t_rot = rot[j] @ ca.SX(tool.placement.rotation)
+        t_pos = pos[j] + rot[j] @ ca.SX(tool.placement.translation)
+        first = first + pi[0] * t_pos + t_rot @ pi[1:4]
+        return mass, first / mass
 
     def _args(self, q, v, a, base):
         zero = np.zeros(self.nq)

@@ -84,6 +84,10 @@ class OnlineEstimator:
         saturation: (nq,) limit of a reading [N·m]; a reading with
             abs(reading) ≥ it is flagged. Default +inf (no check); pass e.g.
             stall torque × 1023/1024, the Present Load register's end.
+        com: The payload's centre of mass if known, (3,) [m, tool frame]
+            (e.g. ``(0, 0, 0)``: the paper's object centred on the grasp
+            point); only the mass is then estimated, and ``com`` is reported
+            as it is with std 0. None (default): estimated with the mass.
         **tuning: Fields of :class:`OnlineTuning`.
 
     Bad data never raises: it is flagged, counted and named in the
@@ -98,14 +102,21 @@ class OnlineEstimator:
     """
 
     def __init__(
-        self, arm, calibration=None, *, noise_std=0.01, saturation=None, **tuning
+        self,
+        arm,
+        calibration=None,
+        *,
+        noise_std=0.01,
+        saturation=None,
+        com=None,
+        **tuning,
     ):
         self.arm = arm
         self.tuning = OnlineTuning(**tuning)
         self._nq = arm.nq
         self._in, self._st = input_layout(arm.nq), state_layout(arm.nq)
         self._params = step_parameters(
-            arm, calibration, noise_std, saturation, self.tuning
+            arm, calibration, noise_std, saturation, self.tuning, com
         )
         self._params.flags.writeable = False
         if arm not in _FUNCTIONS:

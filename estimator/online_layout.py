@@ -194,6 +194,9 @@ PARAM_BLOCKS = (
     # appended after issue 4's first layout
     ("shaking_acceleration", 1, "base acceleration that shakes the gears [m/s²]"),
     ("shaking_rate", 1, "base angular velocity that shakes the gears [rad/s]"),
+    # appended for the known centre of mass (issue 11)
+    ("com_known", 1, "1: the centre of mass is known_com, only m is estimated"),
+    ("known_com", 3, "the known centre of mass [m, tool frame] (if com_known)"),
 )
 
 OUTPUT = Layout("output", OUTPUT_BLOCKS)
@@ -210,7 +213,7 @@ def input_layout(nq: int) -> Layout:
 
 
 def param_layout(nq: int) -> Layout:
-    """Layout of ``params`` for an arm of nq joints (size 8·nq + 26)."""
+    """Layout of ``params`` for an arm of nq joints (size 8·nq + 30)."""
     return Layout("params", PARAM_BLOCKS, nq)
 
 

@@ -36,6 +36,13 @@ def output_vector(state, par, lay_p, st, per_sample, events) -> ca.SX:
         jac[i, 0], jac[i, i] = -theta[i] / m_safe, 1.0 / m_safe
     cov_theta = jac @ cov @ jac.T
     mask = ca.vertcat(known[0], known[1:] * divide)
+    # a known centre of mass is reported as it is, exact (std 0)
+    com_known = par[lay_p.com_known] > 0.5
+    theta = ca.if_else(com_known, ca.vertcat(m, par[lay_p.known_com]), theta)
+    only_m = ca.DM.zeros(4, 4)
+    only_m[0, 0] = 1.0
+    cov_theta = ca.if_else(com_known, only_m * cov[0, 0], cov_theta)
+    mask = ca.if_else(com_known, ca.vertcat(known[0], 1.0, 1.0, 1.0), mask)
     nan = ca.DM.nan(1)
     theta = ca.if_else(mask, theta, ca.DM.nan(4))
     both = mask @ mask.T

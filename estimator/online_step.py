@@ -247,6 +247,11 @@ def build_step_function(arm) -> ca.Function:
     tau_cal = tau_cal + par[lay_p.offset]
     tau_arm = twin.torques(q_fit, v_fit, a_fit, base, ca.DM.zeros(10))[0]
     h = twin.regressor(q_fit, v_fit, a_fit, base)[0][:, :4]
+    # a known centre of mass c0 makes π4 = m·(1, c0): one column, the moment
+    # columns zero, so m·c stays at its prior and only m is estimated
+    com_known, c0 = par[lay_p.com_known], par[lay_p.known_com]
+    h_mass = ca.horzcat(h[:, 0] + h[:, 1:4] @ c0, ca.SX.zeros(nq, 3))
+    h = ca.if_else(com_known > 0.5, h_mass, h)
     # the friction's side: against a turning (sliding) joint's velocity, else
     # its last motion's, unknown (0, coulomb² in the band) where the UAV shakes
     unknown = shaking * (1 - turning)

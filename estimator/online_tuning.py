@@ -128,7 +128,7 @@ class OnlineTuning:
 
 
 def step_parameters(
-    arm, calibration=None, noise_std=0.01, saturation=None, tuning=None
+    arm, calibration=None, noise_std=0.01, saturation=None, tuning=None, com=None
 ):
     """The flat ``params`` vector of ``skyscale_online_step`` (``PARAM_BLOCKS``).
 
@@ -144,9 +144,12 @@ def step_parameters(
             calibration's friction band is a separate, considered bias.
         saturation: (nq,) reading limits [N·m], or None for +inf (no check).
         tuning: An :class:`OnlineTuning`; None for the defaults.
+        com: The known centre of mass (3,) [m, tool frame], or None
+            (estimated).
 
     Raises:
-        InvalidInput: An unknown joint, a non-positive σ or limit.
+        InvalidInput: An unknown joint, a non-positive σ or limit, a ``com``
+            that is not three finite numbers.
     """
     nq, lay = arm.nq, param_layout(arm.nq)
     tuning = OnlineTuning() if tuning is None else tuning
@@ -166,6 +169,14 @@ def step_parameters(
             params[getattr(lay, f.name)] = getattr(tuning, f.name)
     probability = math.erf(tuning.gate_sigma / math.sqrt(2.0))
     params[lay.gate] = chi2_quantile(nq, probability)
+    if com is not None:
+        try:
+            c0 = np.array(com, dtype=float).reshape(3)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInput("com", com, "needs 3 numbers [m, tool frame]") from exc
+        if not np.isfinite(c0).all():
+            raise InvalidInput("com", com, "needs 3 finite numbers [m, tool frame]")
+        params[lay.com_known], params[lay.known_com] = 1.0, c0
     return params
 
 

@@ -933,7 +933,7 @@ def test_layouts_grow_with_the_joints():
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 18 * nq + 36 and param_layout(nq).size == 8 * nq + 26
+        assert st.size == 18 * nq + 36 and param_layout(nq).size == 8 * nq + 30
         # params appended since the first landed layout (which ended with
         # prior_std, 7·nq + 23 entries): its indices stand
         par = param_layout(nq)
