@@ -5,7 +5,9 @@ at the paper's poses, with and without a payload; ``skyscale fit`` estimates
 the payload of a saved :class:`estimator.Recording`; ``skyscale calibrate
 RUN.npz ... -o CAL.json`` fits servo calibrations from recordings with known
 payloads (an output never replaces an input or a file of another kind:
-:mod:`cosim.output_files`); ``skyscale demo`` simulates the paper's six
+:mod:`cosim.output_files`); ``skyscale export-fmu OUT.fmu`` and ``skyscale
+export-uav-fmu OUT.fmu`` write the estimator and the UAV as FMUs
+(:mod:`cosim.fmu`); ``skyscale demo`` simulates the paper's six
 runs and writes tables and figures (:mod:`cosim.demo`).
 """
 
@@ -163,6 +165,44 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _com(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(
+            f"centre of mass {text!r} is not X,Y,Z in metres (tool frame), e.g. 0,0,0"
+        )
+    return values
+
+
+def _cmd_export_fmu(args: argparse.Namespace) -> int:
+    from .fmu import export_fmu  # fmpy's headers and the C compiler
+
+    out = check_output(args.output, "fmu", [args.calibration or ""])
+    arm = _arm(args)
+    calibration = (
+        None if args.calibration is None else CalibrationResult.load(args.calibration)
+    )
+    options = {} if args.noise_std is None else {"noise_std": args.noise_std}
+    path = export_fmu(
+        out, arm, calibration, fmi_version=args.fmi_version, com=args.com, **options
+    )
+    print(f"wrote {path} (FMI {args.fmi_version}.0 co-simulation, {arm.nq} joints)")
+    return 0
+
+
+def _cmd_export_uav_fmu(args: argparse.Namespace) -> int:
+    from .fmu import UavParameters, export_uav_fmu
+
+    out = check_output(args.output, "fmu")
+    params = UavParameters() if args.mass is None else UavParameters(mass=args.mass)
+    path = export_uav_fmu(out, params, fmi_version=args.fmi_version)
+    print(f"wrote {path} (FMI {args.fmi_version}.0 co-simulation, {params.mass} kg)")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo  # matplotlib: only for this command
 
@@ -177,9 +217,17 @@ def _add_arm_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--urdf", default=None, help="URDF file (default: the paper's arm)"
     )
-    parser.add_argument("--mount", default="mount", help="mount link (default: mount)")
     parser.add_argument(
-        "--tool", default="gripper", help="tool link (default: gripper)"
+        "--mount",
+        "--mount-frame",
+        default="mount",
+        help="mount link (default: mount)",
+    )
+    parser.add_argument(
+        "--tool",
+        "--tool-frame",
+        default="gripper",
+        help="tool link (default: gripper)",
     )
 
 
@@ -243,6 +291,41 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: none, damping 0)",
     )
     cal.set_defaults(run=_cmd_calibrate)
+
+    export = sub.add_parser(
+        "export-fmu",
+        help="export the online estimator as a standalone co-simulation FMU",
+    )
+    export.add_argument("output", help="the .fmu file to write")
+    _add_arm_options(export)
+    export.add_argument(
+        "--calibration", help="servo calibration JSON (skyscale calibrate)"
+    )
+    export.add_argument(
+        "--com",
+        type=_com,
+        default=None,
+        help="known payload centre of mass X,Y,Z [m, tool frame]: only the mass "
+        "is estimated (default: estimated)",
+    )
+    export.add_argument(
+        "--noise-std",
+        type=float,
+        default=None,
+        help="torque noise σ [N·m] (default: the estimator's, 0.01)",
+    )
+    export.add_argument("--fmi-version", type=int, choices=(2, 3), default=2)
+    export.set_defaults(run=_cmd_export_fmu)
+
+    uav = sub.add_parser(
+        "export-uav-fmu", help="export the quadrotor UAV model as an FMU"
+    )
+    uav.add_argument("output", help="the .fmu file to write")
+    uav.add_argument(
+        "--mass", type=float, default=None, help="vehicle mass [kg] (default: hector's)"
+    )
+    uav.add_argument("--fmi-version", type=int, choices=(2, 3), default=2)
+    uav.set_defaults(run=_cmd_export_uav_fmu)
 
     demo = sub.add_parser(
         "demo", help="simulate the paper's six runs; write tables and figures"
