@@ -21,6 +21,7 @@ import zipfile
 from pathlib import Path
 
 from fmpy import read_model_description
+from timing import C_CLOCK
 
 from cosim.fmu import export_fmu
 from cosim.fmu.build import fmi_headers
@@ -36,13 +37,7 @@ _DRIVER = r"""
 static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s,
                    fmi2String c, fmi2String m, ...) { (void)e; (void)n; (void)s;
                    (void)c; (void)m; }
-static double now(void) {
-  struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-static int cmp(const void* a, const void* b) {
-  double x = *(const double*)a, y = *(const double*)b; return (x > y) - (x < y);
-}
+%(clock)s
 #define LOAD(name) name##TYPE* name = (name##TYPE*)dlsym(lib, #name)
 int main(int argc, char** argv) {
   void* lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
@@ -94,7 +89,7 @@ def _time_dostep(fmu: Path, batches: int, calls: int) -> float:
             binary = next(n for n in archive.namelist() if n.endswith(".so"))
             archive.extract(binary, tmp)
         driver = Path(tmp) / "driver.c"
-        driver.write_text(_DRIVER)
+        driver.write_text(_DRIVER.replace("%(clock)s", C_CLOCK))
         exe = Path(tmp) / "driver"
         subprocess.run(
             ["gcc", "-O2", f"-I{fmi_headers()}", str(driver), "-o", str(exe), "-ldl"],

@@ -22,13 +22,9 @@ from dynamics import BaseMotion
 #: The moving base every benchmark times: tilted, turning, accelerating.
 BASE = BaseMotion((0.05, 0.1, 0.0, 0.99373), (0.1, 0.2, 0.3), (0, 0.1, 0), (0.5, 0, 1))
 
-_DRIVER = r"""
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "bench_functions.h"
-
+#: What every C driver of the benchmarks needs: a monotonic clock [s] and the
+#: comparison qsort takes to find a median.
+C_CLOCK = r"""
 static double now(void) {
   struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
   return t.tv_sec + 1e-9 * t.tv_nsec;
@@ -36,7 +32,15 @@ static double now(void) {
 static int cmp(const void* a, const void* b) {
   double x = *(const double*)a, y = *(const double*)b; return (x > y) - (x < y);
 }
-int main(int argc, char** argv) {
+"""
+
+_DRIVER = r"""
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "bench_functions.h"
+%(clock)sint main(int argc, char** argv) {
   int batches = atoi(argv[1]), calls = atoi(argv[2]);
   double* per_call = malloc(sizeof(double) * batches);
   volatile double sink = 0;
@@ -91,7 +95,9 @@ def c_call_us(
         for function in functions:
             gen.add(function)
         gen.generate(tmp + "/")
-        (directory / "driver.c").write_text(_DRIVER % {"setup": setup, "call": call})
+        (directory / "driver.c").write_text(
+            _DRIVER % {"setup": setup, "call": call, "clock": C_CLOCK}
+        )
         exe = directory / "bench"
         sources = [str(directory / "bench_functions.c"), str(directory / "driver.c")]
         subprocess.run(

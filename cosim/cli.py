@@ -35,13 +35,19 @@ from .output_files import check_output
 PAPER_POSES = ((0.0, 90.0), (45.0, 45.0), (90.0, 0.0))
 
 
-def _pose(text: str) -> tuple[float, ...]:
+def _numbers(text: str, count: int | None, words: str) -> tuple[float, ...]:
+    """Comma-separated numbers for argparse; ``count`` of them if given."""
     try:
-        return tuple(float(x) for x in text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(
-            f"pose {text!r} is not comma-separated degrees, e.g. 45,45"
-        ) from exc
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if not values or (count is not None and len(values) != count):
+        raise argparse.ArgumentTypeError(f"{text!r} is not {words}")
+    return values
+
+
+def _pose(text: str) -> tuple[float, ...]:
+    return _numbers(text, None, "comma-separated degrees, e.g. 45,45")
 
 
 def model_report(
@@ -165,22 +171,15 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _com(text: str) -> tuple[float, float, float]:
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3:
-        raise argparse.ArgumentTypeError(
-            f"centre of mass {text!r} is not X,Y,Z in metres (tool frame), e.g. 0,0,0"
-        )
-    return values
+def _com(text: str) -> tuple[float, ...]:
+    return _numbers(text, 3, "a centre of mass X,Y,Z [m, tool frame], e.g. 0,0,0")
 
 
 def _cmd_export_fmu(args: argparse.Namespace) -> int:
     from .fmu import export_fmu  # fmpy's headers and the C compiler
 
-    out = check_output(args.output, "fmu", [args.calibration or ""])
+    inputs = [] if args.calibration is None else [args.calibration]
+    out = check_output(args.output, "fmu", inputs)
     arm = _arm(args)
     calibration = (
         None if args.calibration is None else CalibrationResult.load(args.calibration)

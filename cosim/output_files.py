@@ -36,35 +36,32 @@ class OutputRefused(CosimError):
         super().__init__(f"will not write {self.path}: {reason}")
 
 
-def _is_calibration(path: Path) -> bool:
+def _fmu_description(path: Path) -> None:
+    with zipfile.ZipFile(path) as archive:
+        archive.getinfo("modelDescription.xml")  # KeyError if it has none
+
+
+def _reads(reader: Callable[[Path], object], path: Path) -> bool:
+    """Whether ``reader`` takes the file: the kind's own reader decides."""
     try:
-        load_calibration(path)
-    except (DynamicsError, ValueError, OSError):
+        reader(path)
+    except (
+        DynamicsError,
+        EstimatorError,
+        ValueError,
+        KeyError,
+        OSError,
+        zipfile.BadZipFile,
+    ):
         return False
     return True
 
 
-def _is_recording(path: Path) -> bool:
-    try:
-        read_arrays(path)
-    except (EstimatorError, ValueError, OSError):
-        return False
-    return True
-
-
-def _is_fmu(path: Path) -> bool:
-    try:
-        with zipfile.ZipFile(path) as archive:
-            return "modelDescription.xml" in archive.namelist()
-    except (zipfile.BadZipFile, OSError):
-        return False
-
-
-#: Kind of file → (words for it, a test that an existing file is one).
-KINDS: dict[str, tuple[str, Callable[[Path], bool]]] = {
-    "calibration": ("a servo calibration (JSON)", _is_calibration),
-    "recording": ("a recording (.npz)", _is_recording),
-    "fmu": ("an FMU", _is_fmu),
+#: Kind of file → (words for it, the reader that accepts such a file).
+KINDS: dict[str, tuple[str, Callable[[Path], object]]] = {
+    "calibration": ("a servo calibration (JSON)", load_calibration),
+    "recording": ("a recording (.npz)", read_arrays),
+    "fmu": ("an FMU", _fmu_description),
 }
 
 
@@ -93,13 +90,13 @@ def check_output(
             existing file that is not of ``kind``.
     """
     out = Path(path)
-    words, is_kind = KINDS[kind]
+    words, reader = KINDS[kind]
     for source in inputs:
         if _same(out, Path(source)):
             raise OutputRefused(out, "it is one of the command's inputs")
     if out.is_dir():
         raise OutputRefused(out, "it is a directory")
-    if out.exists() and not is_kind(out):
+    if out.exists() and not _reads(reader, out):
         raise OutputRefused(
             out, f"it exists and is not {words}; remove it or choose another name"
         )

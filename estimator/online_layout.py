@@ -71,16 +71,20 @@ class Layout:
     """Named blocks of a flat vector, laid out one after another.
 
     Each block becomes an attribute: an int for a block of size one, a slice
-    otherwise; ``size`` is the vector's length and ``blocks`` the table. A
-    size is an int, ``"nq"`` or ``"k·nq"`` (k entries per joint).
+    otherwise; ``size`` is the vector's length, ``blocks`` the table and
+    ``spans`` block name → (start, size), the same for a block of any size
+    (code generators use it: nq = 1 makes per-joint blocks ints). A size is
+    an int, ``"nq"`` or ``"k·nq"`` (k entries per joint).
     """
 
     def __init__(self, name: str, blocks, nq: int = 0) -> None:
         self.name = name
         self.blocks = tuple((b, _size(s, nq), doc) for b, s, doc in blocks)
+        self.spans: dict[str, tuple[int, int]] = {}
         at = 0
         for block, size, _ in self.blocks:
             setattr(self, block, at if size == 1 else slice(at, at + size))
+            self.spans[block] = (at, size)
             at += size
         self.size = at
 

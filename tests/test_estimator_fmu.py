@@ -63,11 +63,11 @@ def _inputs(rec, k, nq):
     return values
 
 
-def _compare(fmu: Instance, arm, rec, estimator, **options):
+def _compare(fmu: Instance, arm, rec):
     """Step both over ``rec``; assert agreement; return the FMU's rows."""
     from estimator import OnlineEstimator
 
-    python = OnlineEstimator(arm, noise_std=NOISE, **options)
+    python = OnlineEstimator(arm, noise_std=NOISE)
     rows = []
     for k in range(len(rec)):
         fmu.set(_inputs(rec, k, arm.nq))
@@ -113,7 +113,7 @@ def test_fmpy_validation_reports_nothing(fmu_path):
 def test_the_fmu_steps_as_the_python_estimator(fmu_path, paper_arm, grasp_and_release):
     fmu = Instance(fmu_path)
     fmu.initialize(**{"noise_std[1]": NOISE, "noise_std[2]": NOISE})
-    rows = _compare(fmu, paper_arm, grasp_and_release, None)
+    rows = _compare(fmu, paper_arm, grasp_and_release)
     fmu.close()
     changes = rows[:, len(FLOATS) + len(FLAGS) + 4]
     assert changes[-1] >= 2  # the grasp and the release were both seen
@@ -123,7 +123,7 @@ def test_the_fmu_steps_as_the_python_estimator_under_series_b(fmu_path, paper_ar
     rec = simulate(series_b(stage_duration=3.0, frequencies=(2.0,)), seed=1)
     fmu = Instance(fmu_path)
     fmu.initialize(**{"noise_std[1]": NOISE, "noise_std[2]": NOISE})
-    _compare(fmu, paper_arm, rec, None)
+    _compare(fmu, paper_arm, rec)
     fmu.close()
 
 
@@ -321,9 +321,8 @@ def test_export_errors_come_before_anything_is_written(
 ):
     path = tmp_path / "out.fmu"
     path.write_bytes(b"an older FMU")
-    bad = {"joint1": ServoCalibration(gain=1.0)}
-    with pytest.raises(InvalidInput):
-        export_fmu(path, paper_arm, {"elbow": bad["joint1"]})
+    with pytest.raises(InvalidInput, match="elbow"):  # no such joint
+        export_fmu(path, paper_arm, {"elbow": ServoCalibration()})
     with pytest.raises(InvalidInput):
         export_fmu(path, paper_arm, noise_std=-1.0)
     with pytest.raises(FmuExportError, match="2 or 3"):

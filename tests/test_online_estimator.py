@@ -937,6 +937,9 @@ def test_layouts_grow_with_the_joints():
         # params appended since the first landed layout (which ended with
         # prior_std, 7·nq + 23 entries): its indices stand
         par = param_layout(nq)
+        # spans say (start, size) whatever the size (nq = 1: gain is an int)
+        assert par.spans["gain"] == (0, nq)
+        assert par.spans["known_com"] == (par.size - 3, 3)
         index = np.arange(par.size)
         assert np.ravel(index[par.gain]).tolist() == list(range(nq))
         assert index[par.prior_std].tolist() == list(range(7 * nq + 19, 7 * nq + 23))

@@ -53,8 +53,8 @@ static void model_log(void *wrapper, int status, const char *category,
     fmu_log((fmu_instance *)wrapper, status, category, "%s", message);
 }
 
-static int fail(fmu_instance *inst, const char *format, const char *detail) {
-    fmu_log(inst, FMU_ERROR, "logStatusError", format, detail);
+static int fail(fmu_instance *inst, const char *message) {
+    fmu_log(inst, FMU_ERROR, "logStatusError", "%s", message);
     return FMU_ERROR;
 }
 
@@ -144,9 +144,11 @@ int fmu_set_debug_logging(fmu_instance *inst, int on, size_t n,
     unsigned mask = 0;
     for (size_t k = 0; k < n; k++) {
         unsigned bit = categories && categories[k] ? category_bit(categories[k]) : 0;
-        if (bit == 0)
-            return fail(inst, "unknown log category %s",
-                        categories && categories[k] ? categories[k] : "(null)");
+        if (bit == 0) {
+            fmu_log(inst, FMU_ERROR, "logStatusError", "unknown log category %s",
+                    categories && categories[k] ? categories[k] : "(null)");
+            return FMU_ERROR;
+        }
         mask |= bit;
     }
     inst->log_mask = on ? (inst->log_mask | mask) : (inst->log_mask & ~mask);
@@ -156,7 +158,11 @@ int fmu_set_debug_logging(fmu_instance *inst, int on, size_t n,
 int fmu_enter_initialization(fmu_instance *inst, double start_time) {
     if (!in_phase(inst, "enterInitializationMode", IN(PHASE_INSTANTIATED)))
         return FMU_ERROR;
-    if (!isfinite(start_time)) return fail(inst, "start time %s is not finite", "");
+    if (!isfinite(start_time)) {
+        fmu_log(inst, FMU_ERROR, "logStatusError", "start time %g s is not finite",
+                start_time);
+        return FMU_ERROR;
+    }
     inst->time = start_time;
     inst->phase = PHASE_INITIALIZATION;
     return FMU_OK;
@@ -225,7 +231,7 @@ int fmu_get(fmu_instance *inst, const unsigned vr[], size_t n, int type,
             double values[]) {
     if (inst == NULL) return FMU_ERROR;
     if (n > 0 && (vr == NULL || values == NULL))
-        return fail(inst, "get: %snull value reference or value array", "");
+        return fail(inst, "get: null value reference or value array");
     for (size_t k = 0; k < n; k++) {
         if (!check_reference(inst, vr[k], type)) return FMU_ERROR;
         values[k] = FMU_CAUSALITIES[vr[k]] == FMU_INDEPENDENT ? inst->time
@@ -238,7 +244,7 @@ int fmu_set(fmu_instance *inst, const unsigned vr[], size_t n, int type,
             const double values[]) {
     if (inst == NULL) return FMU_ERROR;
     if (n > 0 && (vr == NULL || values == NULL))
-        return fail(inst, "set: %snull value reference or value array", "");
+        return fail(inst, "set: null value reference or value array");
     for (size_t k = 0; k < n; k++) {
         unsigned r = vr[k];
         if (!check_reference(inst, r, type)) return FMU_ERROR;
@@ -276,9 +282,9 @@ int fmu_get_state(fmu_instance *inst, void **state) {
     state_header *copy = *state;
     if (copy == NULL) {
         copy = inst->alloc(1, state_bytes());
-        if (copy == NULL) return fail(inst, "getFMUState: %sout of memory", "");
+        if (copy == NULL) return fail(inst, "getFMUState: out of memory");
     } else if (copy->magic != STATE_MAGIC) {
-        return fail(inst, "getFMUState: %sthe state given is not this FMU's", "");
+        return fail(inst, "getFMUState: the state given is not this FMU's");
     }
     copy->magic = STATE_MAGIC;
     copy->n_vars = FMU_N_VARIABLES;
@@ -332,7 +338,7 @@ int fmu_serialize(fmu_instance *inst, const void *state, unsigned char *out,
     if (inst == NULL) return FMU_ERROR;
     if (!valid_state(inst, state)) return FMU_ERROR;
     if (out == NULL || size < state_bytes())
-        return fail(inst, "serializeFMUState: %sthe buffer is too small", "");
+        return fail(inst, "serializeFMUState: the buffer is too small");
     memcpy(out, state, state_bytes());
     return FMU_OK;
 }
@@ -341,18 +347,20 @@ int fmu_deserialize(fmu_instance *inst, const unsigned char *in, size_t size,
                     void **state) {
     if (inst == NULL || state == NULL) return FMU_ERROR;
     if (in == NULL || size != state_bytes())
-        return fail(inst, "deSerializeFMUState: %sthe data have the wrong size", "");
+        return fail(inst, "deSerializeFMUState: the data have the wrong size");
     state_header header;
     memcpy(&header, in, sizeof header);
     if (!valid_state(inst, &header)) return FMU_ERROR;
     void *copy = *state;
     if (copy == NULL) copy = inst->alloc(1, state_bytes());
-    if (copy == NULL) return fail(inst, "deSerializeFMUState: %sout of memory", "");
+    if (copy == NULL) return fail(inst, "deSerializeFMUState: out of memory");
     memcpy(copy, in, state_bytes());
     *state = copy;
     return FMU_OK;
 }
 
 int fmu_unsupported(fmu_instance *inst, const char *function) {
-    return fail(inst, "%s is not supported by this co-simulation FMU", function);
+    fmu_log(inst, FMU_ERROR, "logStatusError",
+            "%s is not supported by this co-simulation FMU", function);
+    return FMU_ERROR;
 }

@@ -125,20 +125,18 @@ static void publish(fmu_model *m, const double *o) {
     v[ESTIMATOR_VR_N_CHANGES] = o[ESTIMATOR_OUT_N_CHANGES];
 }
 
-static void run_step(fmu_model *m, double t) {
-    double *w = m->work, *in = w + W_INPUT;
-    in[0] = t;
-    memcpy(in + 1, m->vars + ESTIMATOR_VR_INPUTS,
-           (ESTIMATOR_INPUT_SIZE - 1) * sizeof(double));
+/* skyscale_online_step on the input at W_INPUT: the next state at W_NEXT,
+ * the output at W_OUTPUT (the state itself is left as it was). */
+static void call_step(fmu_model *m) {
+    double *w = m->work;
     const double *arg[ESTIMATOR_STEP_SZ_ARG] = {0};
     double *res[ESTIMATOR_STEP_SZ_RES] = {0};
     arg[0] = m->state;
-    arg[1] = in;
+    arg[1] = w + W_INPUT;
     arg[2] = params(m);
     res[0] = w + W_NEXT;
     res[1] = w + W_OUTPUT;
     skyscale_online_step(arg, res, m->iwork, w, 0);
-    memcpy(m->state, w + W_NEXT, ESTIMATOR_STATE_SIZE * sizeof(double));
 }
 
 int model_init(fmu_model *m, double start_time) {
@@ -152,18 +150,11 @@ int model_init(fmu_model *m, double start_time) {
         held[1 + i] = 0.0; /* the grasp point until determined */
         held_std[1 + i] = ESTIMATOR_UNKNOWN_COM_STD;
     }
-    /* the step on NaN input is flagged: it reports the prior's outputs and
-     * leaves the state as it was but for its flagged counter */
+    /* the step on NaN input is flagged: it reports the prior's outputs
+     * (the next state, its flagged counter up, is not kept) */
     double *in = m->work + W_INPUT;
-    const double *arg[ESTIMATOR_STEP_SZ_ARG] = {0};
-    double *res[ESTIMATOR_STEP_SZ_RES] = {0};
     for (int i = 0; i < ESTIMATOR_INPUT_SIZE; i++) in[i] = NAN;
-    arg[0] = m->state;
-    arg[1] = in;
-    arg[2] = p;
-    res[0] = m->work + W_NEXT;
-    res[1] = m->work + W_OUTPUT;
-    skyscale_online_step(arg, res, m->iwork, m->work, 0);
+    call_step(m);
     publish(m, m->work + W_OUTPUT);
     m->vars[ESTIMATOR_VR_N_FLAGGED] = 0.0;
     m->vars[ESTIMATOR_VR_EVENTS] = 0.0;
@@ -205,7 +196,12 @@ static void warn_flagged(fmu_model *m, double t, int events) {
 
 int model_step(fmu_model *m, double t, double h) {
     (void)h;
-    run_step(m, t);
+    double *in = m->work + W_INPUT;
+    in[0] = t;
+    memcpy(in + 1, m->vars + ESTIMATOR_VR_INPUTS,
+           (ESTIMATOR_INPUT_SIZE - 1) * sizeof(double));
+    call_step(m);
+    memcpy(m->state, m->work + W_NEXT, ESTIMATOR_STATE_SIZE * sizeof(double));
     const double *o = m->work + W_OUTPUT;
     int events = (int)o[ESTIMATOR_OUT_EVENTS];
     publish(m, o);
