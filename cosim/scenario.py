@@ -131,6 +131,8 @@ class Scenario:
         start_pose_deg: Where the arm is when the simulation starts [°];
             ``None``: hanging straight down (the paper's POS(0, 0)), so the
             servos lift the arm into the first pose as on the bench.
+        uav: ``None``, or the UAV FMU that moves the mount
+            (:class:`cosim.fmu.uav_coupling.UavCoupling`).
     """
 
     name: str
@@ -139,9 +141,21 @@ class Scenario:
     settle: float = 2.0
     start_pose_deg: tuple[float, ...] | None = None
     notes: str = field(default="", compare=False)
+    #: A :class:`cosim.fmu.uav_coupling.UavCoupling`: the mount's motion
+    #: comes from a UAV FMU (the stages' ``base`` must then be ``None``).
+    uav: object = None
 
     def __post_init__(self) -> None:
         stages = tuple(self.stages)
+        if self.uav is not None:
+            from .fmu.uav_coupling import UavCoupling  # FMU tools only when used
+
+            if not isinstance(self.uav, UavCoupling):
+                raise ScenarioError("uav", self.uav, "must be a UavCoupling")
+            for i, stage in enumerate(stages):
+                if stage.base is not None:
+                    reason = "must be None: the UAV FMU moves the base"
+                    raise ScenarioError(f"stages[{i}].base", stage.base, reason)
         if not stages:
             raise ScenarioError("stages", self.stages, "needs at least one stage")
         nq = len(stages[0].pose_deg)

@@ -32,6 +32,10 @@ A stage without ``base`` hovers; ``base`` holds exactly one of ``oscillation``
 a :class:`ScenarioError` whose ``field`` is the full path of the culprit
 (``stages[1].base.oscillation.frequency``).
 
+An optional top-level ``uav`` section couples a UAV co-simulation FMU
+(format: :mod:`cosim.fmu.uav_coupling`; its ``fmu`` path is relative to
+the scenario file); its stages then have no ``base``.
+
 Joint-limit checks need the arm, so the simulator calls
 :meth:`Scenario.check_limits` before anything is simulated; the loader checks
 only the scenario itself.
@@ -40,7 +44,7 @@ only the scenario itself.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from numbers import Real
 from pathlib import Path
 
@@ -59,7 +63,7 @@ def _spec(required: str, optional: str = "") -> dict[str, bool]:
 
 
 # field -> required (None: optional)
-_TOP = _spec("name stages", "rate settle start_pose_deg notes")
+_TOP = _spec("name stages", "rate settle start_pose_deg notes uav")
 _STAGE = _spec("name duration pose_deg", "payload_mass payload_com base")
 _BASE = _spec("", "oscillation tilt")
 _OSCILLATION = _spec("direction amplitude frequency", "roll pitch")
@@ -125,6 +129,10 @@ def scenario_from_dict(data: object) -> Scenario:
     if not isinstance(raw, list) or not raw:
         raise ScenarioError("stages", raw, "must be a non-empty list of stages")
     stages = tuple(_stage(s, f"stages[{i}]") for i, s in enumerate(raw))
+    if kw.get("uav") is not None:
+        from .fmu.uav_coupling import UavCoupling  # FMU tools only when used
+
+        kw["uav"] = UavCoupling.from_dict(kw["uav"])
     return Scenario(stages=stages, **kw)
 
 
@@ -160,6 +168,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
                 base["direction"] = named[0] if named else base["direction"]
                 item["base"] = {"oscillation": base}
         out["stages"].append(item)
+    if scenario.uav is not None:
+        out["uav"] = scenario.uav.to_dict()
     return _plain(out)
 
 
@@ -188,4 +198,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(str(path), str(exc).splitlines()[0], "is not YAML") from exc
     if not isinstance(data, Mapping):
         raise ScenarioError(str(path), data, "must hold a YAML mapping (a scenario)")
-    return scenario_from_dict(data)
+    scenario = scenario_from_dict(data)
+    if scenario.uav is not None:  # its FMU's path is the file's, not the caller's
+        scenario = replace(scenario, uav=scenario.uav.resolved(path.parent))
+    return scenario

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bisect
 from collections import deque
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -56,12 +56,28 @@ def _with_rotor_inertia(arm: ArmModel, servos: Sequence[ServoModel]) -> ArmModel
     return ArmModel(arm.chain, armature=rotor)
 
 
+class BaseProvider(Protocol):
+    """Where the mount's motion comes from, step by step (the master's UAV FMU).
+
+    ``base(t, stage)`` gives the motion for the step from ``t`` [s]
+    (``stage``: the running stage's index); ``after_step`` then hands over
+    the arm's state at ``t`` and its joint accelerations over the step
+    [rad/s²], for the wrench the arm puts on the UAV.
+    """
+
+    def base(self, t: float, stage: int) -> BaseState: ...
+
+    def after_step(self, t: float, stage: int, q, v, vdot, base: BaseState) -> None: ...
+
+
 def simulate(
     scenario: Scenario,
     arm: ArmModel | None = None,
     servo: Sequence[ServoModel] | None = None,
     seed: int = 0,
     step: float = STEP,
+    *,
+    provider: BaseProvider | None = None,
 ) -> Recording:
     """Simulate ``scenario`` and return what the servo bus would have read.
 
@@ -91,6 +107,10 @@ def simulate(
     The plant's rotor inertia is the servos' ``rotor_inertia``: ``arm`` is
     simulated with it as its armature (an ``arm`` without armature is fine).
 
+    A scenario with a ``uav`` section is co-simulated with its UAV FMU
+    (:func:`cosim.fmu.master.run_cosimulation`, Python estimator off);
+    ``provider`` replaces the scenario's base motion (what that master uses).
+
     Raises:
         ScenarioError: A pose outside the joint limits, servos that do not
             match the arm, servos on different supplies, a ``read_jitter``
@@ -98,6 +118,12 @@ def simulate(
             period], or an arm whose non-zero armature differs from the
             servos' rotor inertia — before anything is simulated.
     """
+    if provider is None and getattr(scenario, "uav", None) is not None:
+        from .fmu.master import run_cosimulation
+
+        return run_cosimulation(
+            scenario, scenario.uav, arm=arm, servo=servo, seed=seed, estimator=None
+        ).recording
     arm = ArmModel.from_urdf() if arm is None else arm
     servos = paper_servos() if servo is None else tuple(servo)
     if len(servos) != arm.nq:
@@ -172,7 +198,9 @@ def simulate(
         if k != stage_index:
             plant.set_payload(stage.payload_mass, stage.payload_com)
             stage_index = k
-        if t < 0:
+        if provider is not None:
+            base = provider.base(t, k)
+        elif t < 0:
             base = settling
         else:
             base = base_state(stage, t - starts[k], attitudes[k])
@@ -207,6 +235,8 @@ def simulate(
             rows["base"].append(history[max(at, 0)].base.motion_vector())
             rows["stage"].append(bisect.bisect_right(ends, read_times[next_read]))
             next_read += 1
+        if provider is not None:
+            provider.after_step(t, k, q, v, (v_next - v) / step, base)
         q = q + step * v_next
         v = v_next
     # Present Load, as a fraction: −(duty + offset + noise)/1024 (it reports

@@ -15,11 +15,11 @@ import zipfile
 import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
-from fmu_instance import FMICallException, Instance
 
 from cosim import Scenario, Stage, series_b, simulate
-from cosim.exceptions import CompilerNotFound, FmuExportError
+from cosim.exceptions import CompilerNotFound, FmuError, FmuExportError
 from cosim.fmu import export_fmu
+from cosim.fmu.fmu_slave import FmuSlave
 from dynamics import ArmModel, BaseMotion, InvalidInput, ServoCalibration
 
 pytestmark = pytest.mark.slow  # each module-scoped FMU compiles in ~3 s
@@ -29,6 +29,7 @@ FLOATS = ["mass", "mass_std", *(f"com[{i}]" for i in (1, 2, 3))]
 FLOATS += [f"com_std[{i}]" for i in (1, 2, 3)]
 FLAGS = ["valid", "settled", *(f"identifiable[{i}]" for i in (1, 2, 3, 4))]
 COUNTS = ["events", "n_accepted", "n_rejected", "n_flagged", "n_changes"]
+SIGMA = {"noise_std[1]": NOISE, "noise_std[2]": NOISE}  # the FMU's parameters
 
 
 @pytest.fixture(scope="module", params=[2, 3])
@@ -63,7 +64,7 @@ def _inputs(rec, k, nq):
     return values
 
 
-def _compare(fmu: Instance, arm, rec):
+def _compare(fmu: FmuSlave, arm, rec):
     """Step both over ``rec``; assert agreement; return the FMU's rows."""
     from estimator import OnlineEstimator
 
@@ -111,8 +112,7 @@ def test_fmpy_validation_reports_nothing(fmu_path):
 
 
 def test_the_fmu_steps_as_the_python_estimator(fmu_path, paper_arm, grasp_and_release):
-    fmu = Instance(fmu_path)
-    fmu.initialize(**{"noise_std[1]": NOISE, "noise_std[2]": NOISE})
+    fmu = FmuSlave(fmu_path, start_values=SIGMA)
     rows = _compare(fmu, paper_arm, grasp_and_release)
     fmu.close()
     changes = rows[:, len(FLOATS) + len(FLAGS) + 4]
@@ -121,8 +121,7 @@ def test_the_fmu_steps_as_the_python_estimator(fmu_path, paper_arm, grasp_and_re
 
 def test_the_fmu_steps_as_the_python_estimator_under_series_b(fmu_path, paper_arm):
     rec = simulate(series_b(stage_duration=3.0, frequencies=(2.0,)), seed=1)
-    fmu = Instance(fmu_path)
-    fmu.initialize(**{"noise_std[1]": NOISE, "noise_std[2]": NOISE})
+    fmu = FmuSlave(fmu_path, start_values=SIGMA)
     _compare(fmu, paper_arm, rec)
     fmu.close()
 
@@ -131,16 +130,17 @@ def test_state_get_set_serialise_and_reset_reproduce_a_run(
     fmu_path, paper_arm, grasp_and_release
 ):
     rec = grasp_and_release.select(slice(0, 250))
-    fmu = Instance(fmu_path)
-    fmu.initialize()
+    fmu = FmuSlave(fmu_path)
     first = []
     for k in range(len(rec)):
         fmu.set(_inputs(rec, k, 2))
         fmu.step(rec.t[k], 0.02)
         if k == 149:
-            saved = fmu.fmu.getFMUState() if fmu.version == 3 else fmu.fmu.getFMUstate()
+            saved = (
+                fmu.fmu.getFMUState() if fmu.fmi_version == 3 else fmu.fmu.getFMUstate()
+            )
         first.append(fmu.get(FLOATS + COUNTS))
-    if fmu.version == 2:
+    if fmu.fmi_version == 2:
         blob = fmu.fmu.serializeFMUstate(saved)
         fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(blob))
     else:
@@ -152,7 +152,7 @@ def test_state_get_set_serialise_and_reset_reproduce_a_run(
         fmu.step(rec.t[k], 0.02)
         again.append(fmu.get(FLOATS + COUNTS))
     np.testing.assert_array_equal(np.array(again), np.array(first[150:]))
-    fmu.fmu.reset()
+    fmu.reset()
     fmu.initialize()
     for k in range(len(rec)):
         fmu.set(_inputs(rec, k, 2))
@@ -163,16 +163,18 @@ def test_state_get_set_serialise_and_reset_reproduce_a_run(
 
 def test_two_instances_do_not_interfere(fmu_path, grasp_and_release):
     rec = grasp_and_release.select(slice(0, 300))
-    alone = Instance(fmu_path, "alone")
-    alone.initialize()
+    alone = FmuSlave(fmu_path, "alone")
     for k in range(len(rec)):
         alone.set(_inputs(rec, k, 2))
         alone.step(rec.t[k], 0.02)
     expected = alone.get(FLOATS + COUNTS)
     alone.close()
-    a, b = Instance(fmu_path, "a"), Instance(fmu_path, "b")
+    a, b = (
+        FmuSlave(fmu_path, "a", initialize=False),
+        FmuSlave(fmu_path, "b", initialize=False),
+    )
     a.initialize()
-    b.initialize(**{"gain[1]": 2.0})  # a different estimator beside it
+    b.initialize({"gain[1]": 2.0})  # a different estimator beside it
     for k in range(len(rec)):
         for inst in (a, b):
             inst.set(_inputs(rec, k, 2))
@@ -187,8 +189,7 @@ def test_a_nan_input_is_a_warning_naming_it_and_keeps_the_estimate(
     fmu_path, grasp_and_release
 ):
     rec = grasp_and_release
-    fmu = Instance(fmu_path)
-    fmu.initialize(**{"noise_std[1]": NOISE, "noise_std[2]": NOISE})
+    fmu = FmuSlave(fmu_path, start_values=SIGMA)
     for k in range(len(rec)):  # until the estimate has been valid a while
         fmu.set(_inputs(rec, k, 2))
         assert fmu.step(rec.t[k], 0.02) == 0
@@ -212,15 +213,15 @@ def test_a_nan_input_is_a_warning_naming_it_and_keeps_the_estimate(
 
 
 def test_calls_out_of_order_are_errors_not_crashes(fmu_path):
-    fmu = Instance(fmu_path)
-    with pytest.raises(FMICallException):
+    fmu = FmuSlave(fmu_path, initialize=False)
+    with pytest.raises(FmuError):
         fmu.step(0.0, 0.02)  # before initialisation
     fmu.initialize()
-    with pytest.raises(FMICallException):
+    with pytest.raises(FmuError):
         fmu.set({"gain[1]": 1.5})  # a fixed parameter after initialisation
-    with pytest.raises(FMICallException):
+    with pytest.raises(FmuError):
         fmu.set({"mass": 1.0})  # an output
-    with pytest.raises(FMICallException):
+    with pytest.raises(FmuError):
         fmu.step(0.0, -0.02)
     errors = [m[2] for m in fmu.messages if m[0] == 3]
     assert any("doStep is not allowed" in e for e in errors)
@@ -240,8 +241,7 @@ def test_another_arm_and_a_known_centre_of_mass(tmp_path):
     )
     path = export_fmu(tmp_path / "borinot.fmu", arm, noise_std=NOISE, com=(0, 0, 0.01))
     assert validate_fmu(str(path)) == []
-    fmu = Instance(path)
-    fmu.initialize()
+    fmu = FmuSlave(path)
     from dynamics import Payload
     from estimator import OnlineEstimator
 
@@ -309,8 +309,7 @@ def test_fmpy_compile_rebuilds_the_binary_from_sources(fmu_path, tmp_path):
     binary = next(n for n in before if before[n])
     assert after[binary] != before[binary]  # rebuilt, not the one we shipped
     assert validate_fmu(str(copy)) == []
-    fmu = Instance(copy)
-    fmu.initialize()
+    fmu = FmuSlave(copy)
     fmu.set({"q[1]": 0.7, "q[2]": 0.7, "tau[1]": 0.3, "tau[2]": 0.2})
     assert fmu.step(0.0, 0.02) == 0
     fmu.close()
@@ -338,7 +337,7 @@ def test_export_errors_come_before_anything_is_written(
 
 
 def test_hover_inputs_start_at_rest(fmu_path):
-    fmu = Instance(fmu_path)
+    fmu = FmuSlave(fmu_path, initialize=False)
     quat = fmu.get([f"base_quat[{i}]" for i in (1, 2, 3, 4)])
     np.testing.assert_array_equal(quat, BaseMotion.hover().as_vector()[:4])
     fmu.close()
@@ -350,7 +349,7 @@ def test_export_fmu_from_the_shell(tmp_path, capsys):
     out = tmp_path / "est.fmu"
     assert main(["export-fmu", str(out), "--fmi-version", "3", "--com", "0,0,0"]) == 0
     assert validate_fmu(str(out)) == []
-    fmu = Instance(out)
+    fmu = FmuSlave(out, initialize=False)
     assert fmu.get(["com_known"])[0] == 1.0
     fmu.close()
     notes = tmp_path / "notes.txt"
@@ -359,3 +358,34 @@ def test_export_fmu_from_the_shell(tmp_path, capsys):
     assert "not an FMU" in capsys.readouterr().err and notes.read_text() == "mine"
     with pytest.raises(SystemExit):  # argparse: --com needs X,Y,Z
         main(["export-fmu", str(out), "--com", "0,0"])
+
+
+def test_instances_come_and_go_and_still_log(fmu_path, capsys):
+    # fmpy's FMI 2 logger proxy forwards to one process-wide function: an
+    # instance's logger that died with it crashed the next FMU to log (a
+    # segfault, not a failure); FmuSlave's one router must outlive them all
+    for name in ("first", "second"):
+        with FmuSlave(fmu_path, name) as fmu:
+            fmu.set({"q[1]": float("nan")})
+            assert fmu.step(0.0, 0.02) == 1
+            assert "q[1] = nan" in fmu.messages[-1][2]
+    with pytest.raises(FmuError, match="gain\\[1\\] cannot be set"):
+        with FmuSlave(fmu_path, "late") as fmu:
+            fmu.set({"gain[1]": 2.0})  # refused after initialisation: logged
+    if fmu.fmi_version == 2:  # fmpy's own default callbacks still print
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(fmu_path))
+        folder = extract(str(fmu_path))
+        plain = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=folder,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="plain",
+        )
+        plain.instantiate()
+        with pytest.raises(Exception, match="status 3"):
+            plain.terminate()  # not allowed before initialisation: logged
+        plain.freeInstance()
+        assert "terminate is not allowed" in capsys.readouterr().out

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import pytest
 from fmpy.validation import validate_fmu
-from fmu_instance import Instance
 
 from cosim.fmu import UavParameters, export_uav_fmu
+from cosim.fmu.fmu_slave import FmuSlave
 
 pytestmark = pytest.mark.slow  # compiles an FMU per version
 
@@ -26,8 +26,7 @@ def uav_path(request, tmp_path_factory):
 
 
 def _fly(path, seconds, h=0.002, **inputs):
-    uav = Instance(path)
-    uav.initialize()
+    uav = FmuSlave(path)
     z0 = uav.get(["position[3]"])[0]
     uav.set(inputs)
     low = 0.0
