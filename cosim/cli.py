@@ -202,12 +202,53 @@ def _cmd_export_uav_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .scenario_file import load_scenario
+    from .simulation import simulate
+
+    out = check_output(args.output, "recording", [args.scenario])
+    if args.seed < 0:
+        raise CosimError(f"--seed {args.seed}: must be ≥ 0")
+    scenario = load_scenario(args.scenario)
+    where = "with its UAV FMU" if scenario.uav is not None else "on its base motion"
+    print(f"simulating {scenario.name!r} ({scenario.duration:g} s, {where})")
+    recording = simulate(scenario, seed=args.seed)
+    recording.save(out)
+    print(f"wrote {out}: {len(recording)} reads of {recording.nq} joints")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
+    if args.uav:
+        return _cmd_demo_uav(args)
     from .demo import run_demo  # matplotlib: only for this command
 
     result = run_demo(args.out, quick=args.quick, seed=args.seed)
     print(f"\nwrote {len(result.files)} files to {args.out} in {result.seconds:.1f} s:")
     for path in result.files:
+        print(f"  {path}")
+    return 0
+
+
+def _cmd_demo_uav(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from .fmu.closed_loop import run_closed_loop, write_closed_loop
+
+    started = time.perf_counter()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print("closed loop: hover, grasp 0.3 kg at POS(45, 45), per feed-forward")
+    held = 2.0 if args.quick else 5.0
+    runs = run_closed_loop(seed=args.seed, held=held, progress=print)
+    files = write_closed_loop(runs, out)
+    by_mode = {r.mode: r for r in runs}
+    ratio = by_mode["estimate"].altitude_peak / by_mode["arm"].altitude_peak
+    print(f"peak altitude error with the estimate / without it: {ratio:.3f}")
+    seconds = time.perf_counter() - started
+    print(f"\nwrote {len(files)} files to {out} in {seconds:.1f} s:")
+    for path in files:
         print(f"  {path}")
     return 0
 
@@ -291,6 +332,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cal.set_defaults(run=_cmd_calibrate)
 
+    sim = sub.add_parser(
+        "simulate", help="simulate a scenario file; write the recording"
+    )
+    sim.add_argument("scenario", help="scenario YAML (format: cosim/scenario_file.py)")
+    sim.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="recording .npz to write (for skyscale fit and calibrate)",
+    )
+    sim.add_argument(
+        "--seed", type=int, default=0, help="seed of the sensor noise (default: 0)"
+    )
+    sim.set_defaults(run=_cmd_simulate)
+
     export = sub.add_parser(
         "export-fmu",
         help="export the online estimator as a standalone co-simulation FMU",
@@ -339,6 +395,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument(
         "--seed", type=int, default=0, help="seed of the sensor noise (default: 0)"
+    )
+    demo.add_argument(
+        "--uav",
+        action="store_true",
+        help="the closed loop instead: skyscale's UAV FMU flying with the "
+        "estimate fed forward, against the arm alone and the true payload "
+        "(closed_loop.csv, closed_loop.png)",
     )
     demo.set_defaults(run=_cmd_demo)
     return parser

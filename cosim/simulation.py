@@ -70,6 +70,38 @@ class BaseProvider(Protocol):
     def after_step(self, t: float, stage: int, q, v, vdot, base: BaseState) -> None: ...
 
 
+def _bus_recording(
+    specs, voltage, t, ticks, load_register, speed_register, base, truth=None
+) -> Recording:
+    """The reads as the bus gives them, decoded by the datasheets."""
+    return Recording.from_raw(
+        t,
+        specs,
+        ticks,
+        load_register=load_register,
+        speed_register=speed_register,
+        voltage=voltage,
+        base=base,
+        truth=truth,
+    )
+
+
+def _bus_registers(specs, offset, duties, speeds, noise):
+    """Present Load and Present Speed registers of reads (n, nq) each.
+
+    Present Load, as a fraction: −(duty + offset + noise)/1024 (it reports
+    the external load, opposite the motor's duty), at most 1023/1024.
+    """
+    reported = np.clip(-(duties + offset + noise) / 1024, -LOAD_LIMIT, LOAD_LIMIT)
+    load_register = np.column_stack(
+        [sp.fraction_to_load_register(reported[:, j]) for j, sp in enumerate(specs)]
+    )
+    speed_register = np.column_stack(
+        [sp.rad_s_to_speed_register(speeds[:, j]) for j, sp in enumerate(specs)]
+    )
+    return load_register, speed_register
+
+
 def simulate(
     scenario: Scenario,
     arm: ArmModel | None = None,
@@ -109,7 +141,11 @@ def simulate(
 
     A scenario with a ``uav`` section is co-simulated with its UAV FMU
     (:func:`cosim.fmu.master.run_cosimulation`, Python estimator off);
-    ``provider`` replaces the scenario's base motion (what that master uses).
+    ``provider`` replaces the scenario's base motion (what that master uses),
+    and if it has ``after_read(reads)`` it is handed each read as the bus
+    reads it, the last sample of ``reads``: a :class:`~estimator.Recording`
+    of it and the read before, decoded as the returned recording's rows (the
+    last one's ``a`` from the two), for an estimator in the loop.
 
     Raises:
         ScenarioError: A pose outside the joint limits, servos that do not
@@ -186,6 +222,8 @@ def simulate(
     )
     due_at = sampled.max(axis=1)  # the step at which every servo has answered
     rows = {key: [] for key in (*_REGISTERS, *_TRUTH, "base", "stage")}
+    offset = np.array([s.load_offset for s in servos])
+    on_read = getattr(provider, "after_read", None)
     q = scenario.start_pose()
     v = np.zeros(arm.nq)
     stage_index = -1
@@ -234,23 +272,33 @@ def simulate(
             at = int((times <= read_times[next_read] + 1e-12).sum()) - 1
             rows["base"].append(history[max(at, 0)].base.motion_vector())
             rows["stage"].append(bisect.bisect_right(ends, read_times[next_read]))
+            if on_read is not None:
+                # this read and the one before: a is their speeds' difference
+                pair = slice(max(next_read - 1, 0), next_read + 1)
+                window = _bus_recording(
+                    specs,
+                    servos[0].voltage,
+                    read_times[pair],
+                    np.array(rows["ticks"][pair]),
+                    *_bus_registers(
+                        specs,
+                        offset,
+                        np.array(rows["duty"][pair]),
+                        np.array(rows["speed"][pair]),
+                        load_noise[pair],
+                    ),
+                    np.array(rows["base"][pair]),
+                )
+                on_read(window)
             next_read += 1
         if provider is not None:
             provider.after_step(t, k, q, v, (v_next - v) / step, base)
         q = q + step * v_next
         v = v_next
-    # Present Load, as a fraction: −(duty + offset + noise)/1024 (it reports
-    # the external load, opposite the motor's duty), at most 1023/1024
-    offset = np.array([s.load_offset for s in servos])
     duties = np.reshape(rows["duty"], (n_reads, arm.nq))
-    reported = -(duties + offset + load_noise) / 1024
-    reported = np.clip(reported, -LOAD_LIMIT, LOAD_LIMIT)
     speeds = np.reshape(rows["speed"], (n_reads, arm.nq))
-    load_register = np.column_stack(
-        [sp.fraction_to_load_register(reported[:, j]) for j, sp in enumerate(specs)]
-    )
-    speed_register = np.column_stack(
-        [sp.rad_s_to_speed_register(speeds[:, j]) for j, sp in enumerate(specs)]
+    load_register, speed_register = _bus_registers(
+        specs, offset, duties, speeds, load_noise
     )
     stage_of = np.array(rows["stage"])
     masses = np.array([scenario.stages[j].payload_mass for j in stage_of])
@@ -263,13 +311,13 @@ def simulate(
         "stuck": np.array(rows["stuck"], dtype=float),
         "stage": stage_of.astype(float),
     }
-    return Recording.from_raw(
-        read_times,
+    return _bus_recording(
         specs,
+        servos[0].voltage,
+        read_times,
         np.array(rows["ticks"]),
-        load_register=load_register,
-        speed_register=speed_register,
-        voltage=servos[0].voltage,
-        base=np.array(rows["base"]),
-        truth=truth,
+        load_register,
+        speed_register,
+        np.array(rows["base"]),
+        truth,
     )

@@ -207,18 +207,24 @@ class OnlineEstimator:
         if recording.nq != self._nq:
             raise BadShape("recording.q", recording.q.shape, f"(N, {self._nq})")
         bases = recording.base_vectors()
-        out = []
-        for k in range(len(recording)):
-            if recording.saturated[k].any():
-                out.append(self._reject(EVENT_SATURATED))
-                continue
-            v, a = recording.velocity(k), recording.acceleration(k)
-            out.append(
-                self._step(
-                    recording.t[k], recording.q[k], recording.tau[k], v, a, bases[k]
-                )
-            )
-        return out
+        return [self._sample(recording, k, bases[k]) for k in range(len(recording))]
+
+    def update_from(self, recording, k: int) -> PayloadEstimate:
+        """:meth:`update` with sample ``k`` of a :class:`Recording` (as
+        :meth:`run` takes each): a saturated sample is flagged "saturated".
+        """
+        if recording.nq != self._nq:
+            raise BadShape("recording.q", recording.q.shape, f"(N, {self._nq})")
+        base = HOVER_VECTOR if recording.base is None else recording.base[k]
+        return self._sample(recording, k, base)
+
+    def _sample(self, recording, k: int, base_vec) -> PayloadEstimate:
+        if recording.saturated[k].any():
+            return self._reject(EVENT_SATURATED)
+        v, a = recording.velocity(k), recording.acceleration(k)
+        return self._step(
+            recording.t[k], recording.q[k], recording.tau[k], v, a, base_vec
+        )
 
     def _step(self, t, q, tau, v, a, base_vec) -> PayloadEstimate:
         lay, buf, nq = self._in, self._input, self._nq

@@ -261,6 +261,12 @@ def test_hover_the_arm_weight_pulls_a_position_only_uav_down(stand_in_uav, estim
     late = result.estimates["mass"][-50:]
     assert np.isfinite(late).sum() >= 10
     assert np.nanmedian(late) == pytest.approx(payload, abs=0.03)
+    if estimator == "python":  # in the loop, read by read, as over the recording
+        from estimator import OnlineEstimator
+
+        after = OnlineEstimator(arm, exact, prior_std=(0.5, 1e-4, 1e-4, 1e-4))
+        masses = [e.mass for e in after.run(rec)]
+        np.testing.assert_array_equal(result.estimates["mass"], masses)
 
 
 @pytest.fixture(scope="module")
@@ -319,3 +325,35 @@ def test_skyscale_uav_carries_the_arm_through_its_lift_and_a_grasp(skyscale_uav)
         run_cosimulation(
             scenario, _full_coupling(skyscale_uav, inertia_filter=0), estimator=None
         )
+
+
+@pytest.mark.slow
+def test_skyscale_simulate_runs_a_scenario_file_with_a_uav_section(
+    skyscale_uav, tmp_path, capsys
+):
+    import shutil
+
+    import yaml
+
+    from cosim.cli import main
+    from estimator import Recording
+
+    shutil.copy(skyscale_uav, tmp_path / "uav.fmu")
+    coupling = _full_coupling("uav.fmu").to_dict()  # relative: the file's folder
+    scenario = {
+        "name": "hover under the UAV FMU",
+        "settle": 1.0,
+        "stages": [{"name": "held", "duration": 1.0, "pose_deg": [45, 45]}],
+        "uav": coupling,
+    }
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(scenario))
+    out = tmp_path / "run.npz"
+    assert main(["simulate", str(path), "-o", str(out)]) == 0
+    assert "with its UAV FMU" in capsys.readouterr().out
+    rec = Recording.load(out)
+    assert len(rec) == 50
+    # the mount's attitude is the UAV FMU's: the arm's swing-up tilted it
+    assert np.abs(rec.base[:, :3]).max() > 1e-4
+    assert main(["simulate", str(path), "-o", str(path)]) == 2  # its input
+    assert path.read_text().startswith("name:")

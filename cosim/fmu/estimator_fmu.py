@@ -102,6 +102,15 @@ def _parameters(nq: int, values: np.ndarray) -> list[Variable]:
     return out
 
 
+def input_names(nq: int) -> list[str]:
+    """The FMU's inputs in value-reference order: the step's input after t."""
+    names = [f"{g}[{j + 1}]" for g in ("q", "tau", "v", "a") for j in range(nq)]
+    names += [f"base_quat[{j}]" for j in range(1, 5)]
+    return names + [
+        f"base_{g}[{j}]" for g in ("omega", "domega", "acc") for j in (1, 2, 3)
+    ]
+
+
 def estimator_variables(arm: ArmModel, params: np.ndarray) -> list[Variable]:
     """The FMU's variable table for ``arm`` and the step's ``params`` vector."""
     nq = arm.nq
@@ -221,6 +230,8 @@ def estimator_variables(arm: ArmModel, params: np.ndarray) -> list[Variable]:
         ),
         Variable("n_changes", "output", 0, "changes detected", type="Integer"),
     ]
+    # the model reads the inputs as one block in the step's order
+    assert [v.name for v in inputs] == input_names(nq)
     return inputs + _parameters(nq, params) + outputs
 
 

@@ -6,14 +6,21 @@ At every coupling step h (a multiple of the arm's 2 ms step), from time t:
    differentiating what the FMU does not give);
 2. the Drake arm and servo simulation (:func:`cosim.simulation.simulate`)
    steps with that motion, held over h; the servo bus reads at its rate;
-3. the wrench of the arm with its true payload on the UAV at t
-   (:meth:`dynamics.ArmModel.mount_wrench`, with the arm's joint
-   accelerations over its first 2 ms step), the payload's mass and centre of
-   mass (mount frame), the constants and tables → the FMU's inputs;
+3. the wrench of the arm with its true payload on the UAV over [t, t + h]
+   (:meth:`dynamics.ArmModel.mount_wrench`, with the arm's mean joint
+   accelerations over the interval), the feed-forward (the mass and centre
+   of mass, mount frame, of the arm plus the payload it is told of), the
+   constants and tables → the FMU's inputs;
 4. the FMU steps from t to t + h.
 
-Both sides see each other's values at t (an explicit, Jacobi-style
-coupling: one step of delay, no iteration). That is unstable as it stands
+Each servo read goes to the estimator as the bus reads it (Python or the
+exported FMU, :mod:`cosim.fmu.loop_estimator`); with ``feed_forward=
+"estimate"`` (or ``"valid"``) its latest estimate is the payload fed
+forward, so the UAV flies with the estimate. ``"true"`` feeds the true
+payload, ``"arm"`` the arm alone (no estimate).
+
+The arm leads and the UAV follows (Gauss–Seidel), but the UAV's motion
+reaches the arm a step late (no iteration). That is unstable as it stands
 for a heavy arm: its wrench is affine in the UAV's acceleration,
 w = w₀ − I_c·a (I_c the arm's composite spatial inertia about the mount),
 so fed back a step late the arm's inertia acts as a loop of gain about
@@ -25,18 +32,13 @@ f ← f + α (a − f) with α = 1 − exp(−h/τ) (``UavCoupling.inertia_filte
 stable for g < 2/α − 1 ≈ 10, and its fixed point is the implicit solution,
 so only the arm's reaction to fast changes of the UAV's acceleration lags,
 by about τ. Gravity, the arm's own motion and the UAV's rotation rate enter
-unfiltered. The estimator does not act on
-either, so it runs on the finished recording: the Python
-:class:`~estimator.OnlineEstimator` or the exported estimator FMU, one
-update per servo read.
+unfiltered.
 """
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -47,13 +49,14 @@ from ..plant import BaseState
 from ..scenario import Scenario
 from ..simulation import STEP, simulate
 from .fmu_slave import FmuSlave
+from .loop_estimator import FmuLoopEstimator, PythonLoopEstimator
 from .uav_coupling import MountMotion, MountSample, UavCoupling
 
 #: The coupling's input keys the arm feeds, in the order they are written.
 ARM_INPUTS = ("wrench", "payload_mass", "payload_com")
 
-#: The estimator outputs the master returns (arrays, one row per read).
-ESTIMATE_FIELDS = ("mass", "mass_std", "com", "com_std", "valid", "settled")
+#: What the UAV's controller may be told of the payload.
+FEED_FORWARDS = ("true", "estimate", "valid", "arm")
 
 
 class MovingBaseState(BaseState):
@@ -100,13 +103,19 @@ class CosimResult:
 class _UavProvider:
     """The UAV FMU as :class:`cosim.simulation.BaseProvider`."""
 
-    def __init__(self, scenario: Scenario, coupling: UavCoupling, slave, arm) -> None:
+    def __init__(
+        self, scenario: Scenario, coupling: UavCoupling, slave, arm, estimator, fed
+    ) -> None:
         self.scenario, self.coupling, self.slave, self.arm = (
             scenario,
             coupling,
             slave,
             arm,
         )
+        self.estimator, self.fed = estimator, fed
+        self.mass_properties = arm.casadi_twin().mass_properties
+        if estimator is not None:  # simulate decodes each read only if asked
+            self.after_read = estimator.update
         self.every = coupling.steps_per_coupling
         self.motion = MountMotion(coupling)
         # the names every step reads and writes, bound once (each call then
@@ -177,14 +186,22 @@ class _UavProvider:
         )
 
     def _arm_inputs(self, q, wrench, payload) -> np.ndarray:
-        """The FMU's arm inputs, in :data:`ARM_INPUTS` order."""
+        """The FMU's arm inputs, in :data:`ARM_INPUTS` order: the wrench, and
+        the mass and centre of mass (mount frame) hanging at the mount as
+        the feed-forward knows them: the arm plus the payload it is told of."""
         inputs = self.coupling.inputs
         values = {"wrench": wrench}
-        if "payload_mass" in inputs:
-            values["payload_mass"] = [payload.mass]
-        if "payload_com" in inputs:
-            rotation, origin = self.arm.tool_pose(q)
-            values["payload_com"] = origin + rotation @ np.asarray(payload.com)
+        if "payload_mass" in inputs or "payload_com" in inputs:
+            if self.fed in ("estimate", "valid"):
+                told = self.estimator.payload(self.fed)
+            else:
+                told = payload if self.fed == "true" else None
+            # ArmModel.composite_inertia's mass and CoM, through the twin:
+            # its whole RigidInertia (checked) costs 10x more every step
+            pi = np.zeros(10) if told is None else told.dynamic_parameters()
+            mass, com = self.mass_properties(q, pi)
+            values["payload_mass"] = [float(mass)]
+            values["payload_com"] = np.asarray(com).ravel()
         return np.concatenate([values[k] for k in ARM_INPUTS if k in inputs])
 
 
@@ -193,57 +210,6 @@ def _check_names(slave: FmuSlave, coupling: UavCoupling) -> None:
     slave.check(coupling.output_names)
     inputs = [n for ns in coupling.inputs.values() for n in ns]
     slave.check([*inputs, *coupling.constants, *coupling.tables], causality="input")
-
-
-def _python_estimates(recording, arm: ArmModel, calibration, options: dict) -> dict:
-    from estimator import OnlineEstimator
-
-    est = OnlineEstimator(arm, calibration, **options).run(recording)
-    return {
-        "mass": np.array([e.mass for e in est]),
-        "mass_std": np.array([e.mass_std for e in est]),
-        "com": np.array([e.com for e in est]),
-        "com_std": np.array([e.com_std for e in est]),
-        "valid": np.array([float(e.valid) for e in est]),
-        "settled": np.array([float(e.settled) for e in est]),
-    }
-
-
-def _fmu_estimates(
-    recording, arm, calibration, options: dict, fmi_version: int
-) -> dict:
-    from .estimator_fmu import export_fmu
-
-    nq = arm.nq
-    names = [f"{g}[{j + 1}]" for g in ("q", "tau", "v", "a") for j in range(nq)]
-    names += [f"base_quat[{j}]" for j in range(1, 5)]
-    names += [f"base_{g}[{j}]" for g in ("omega", "domega", "acc") for j in (1, 2, 3)]
-    outs = ["mass", "mass_std", *(f"com[{j}]" for j in (1, 2, 3))]
-    outs += [*(f"com_std[{j}]" for j in (1, 2, 3)), "valid", "settled"]
-    bases = recording.base_vectors()
-    rows = []
-    period = float(np.median(np.diff(recording.t))) if len(recording) > 1 else 0.02
-    with tempfile.TemporaryDirectory(prefix="skyscale-est-") as tmp:
-        path = Path(tmp) / "estimator.fmu"
-        export_fmu(path, arm, calibration, fmi_version=fmi_version, **options)
-        with FmuSlave(path, "estimator", start_time=float(recording.t[0])) as slave:
-            for k in range(len(recording)):
-                v, a = recording.velocity(k), recording.acceleration(k)
-                values = np.concatenate(
-                    [recording.q[k], recording.tau[k], v, a, bases[k]]
-                )
-                slave.set(names, values)
-                slave.step(float(recording.t[k]), period)
-                rows.append(slave.get(outs))
-    out = np.array(rows)
-    return {
-        "mass": out[:, 0],
-        "mass_std": out[:, 1],
-        "com": out[:, 2:5],
-        "com_std": out[:, 5:8],
-        "valid": out[:, 8],
-        "settled": out[:, 9],
-    }
 
 
 def run_cosimulation(
@@ -257,6 +223,7 @@ def run_cosimulation(
     estimator_options: dict | None = None,
     fmi_version: int = 2,
     seed: int = 0,
+    feed_forward: str = "true",
 ) -> CosimResult:
     """Co-simulate ``scenario`` with the UAV FMU of ``uav`` (default ``scenario.uav``).
 
@@ -272,6 +239,12 @@ def run_cosimulation(
             :class:`~estimator.OnlineEstimator`; ``None``: identity).
         estimator_options: The estimator's keywords (``noise_std``, ...).
         seed: Seed of the servo noise and read timing.
+        feed_forward: What the coupling's ``payload_mass`` and
+            ``payload_com`` inputs are told hangs at the mount besides the
+            arm: ``"true"`` the stage's payload; ``"estimate"`` the
+            estimator's last good estimate, ``"valid"`` its last while
+            ``valid`` (:mod:`cosim.fmu.loop_estimator`; nothing before
+            one); ``"arm"`` nothing.
 
     Raises:
         ScenarioError: No coupling, a bad estimator choice, or a scenario
@@ -284,19 +257,28 @@ def run_cosimulation(
         raise ScenarioError("uav", uav, "needs a UavCoupling (the scenario has none)")
     if estimator not in ("python", "fmu", None):
         raise ScenarioError("estimator", estimator, "must be 'python', 'fmu' or None")
+    if feed_forward not in FEED_FORWARDS:
+        reason = f"must be one of {', '.join(FEED_FORWARDS)}"
+        raise ScenarioError("feed_forward", feed_forward, reason)
+    if feed_forward in ("estimate", "valid") and estimator is None:
+        raise ScenarioError("feed_forward", feed_forward, "needs an estimator")
     arm = ArmModel.from_urdf() if arm is None else arm
+    options = dict(estimator_options or {})
+    loop = None
+    if estimator == "python":
+        loop = PythonLoopEstimator(arm, calibration, options)
+    elif estimator == "fmu":
+        loop = FmuLoopEstimator(arm, calibration, options, fmi_version)
     start = -scenario.settle
-    with FmuSlave(uav.fmu, "uav", dict(uav.parameters), start_time=start) as slave:
-        _check_names(slave, uav)
-        provider = _UavProvider(scenario, uav, slave, arm)
-        recording = simulate(scenario, arm, servo, seed, STEP, provider=provider)
+    try:
+        with FmuSlave(uav.fmu, "uav", dict(uav.parameters), start_time=start) as slave:
+            _check_names(slave, uav)
+            provider = _UavProvider(scenario, uav, slave, arm, loop, feed_forward)
+            recording = simulate(scenario, arm, servo, seed, STEP, provider=provider)
+    finally:
+        if loop is not None:
+            loop.close()
     n = len(provider.rows["wrench"])  # the last read may have no step after it
     trajectory = {k: np.array(v[:n]) for k, v in provider.rows.items()}
-    options = dict(estimator_options or {})
-    if estimator == "python":
-        estimates = _python_estimates(recording, arm, calibration, options)
-    elif estimator == "fmu":
-        estimates = _fmu_estimates(recording, arm, calibration, options, fmi_version)
-    else:
-        estimates = {}
+    estimates = {} if loop is None else loop.arrays()
     return CosimResult(recording, trajectory, estimates)
