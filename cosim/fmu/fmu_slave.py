@@ -358,13 +358,17 @@ class FmuSlave:
 
         return values, call
 
-    def real_reader(self, names: Names):
-        """A callable returning the named Real variables' values (a new array).
+    def reader(self, names: Names):
+        """A callable returning the named variables' values (a new array).
 
-        For a loop that reads the same variables every step: value references
-        and buffers are built once, and each call is one FMI get without
-        fmpy's per-call conversions.
+        For a loop that reads the same variables every step: where they are
+        all Real the value references and buffers are built once and each
+        call is one FMI get, without fmpy's per-call conversions (about 1 µs
+        against 9); otherwise it is :meth:`get`.
         """
+        names = [names] if isinstance(names, str) else list(names)
+        if not self._all_real(names):
+            return lambda: self.get(names)
         values, call = self._real_call(names, setting=False)
 
         def read() -> np.ndarray:
@@ -373,9 +377,12 @@ class FmuSlave:
 
         return read
 
-    def real_writer(self, names: Names):
-        """A callable setting the named Real variables from an array (one
-        value per name), as :meth:`real_reader` reads."""
+    def writer(self, names: Names):
+        """A callable setting the named variables from an array (one value
+        per name), the fast way where they are all Real (as :meth:`reader`)."""
+        names = [names] if isinstance(names, str) else list(names)
+        if not self._all_real(names):
+            return lambda data: self.set(names, data)
         values, call = self._real_call(names, setting=True)
 
         def write(data) -> None:
@@ -383,6 +390,9 @@ class FmuSlave:
             call()
 
         return write
+
+    def _all_real(self, names: list[str]) -> bool:
+        return all(self._lookup(name)[1] == "real" for name in names)
 
     def step(self, t: float, h: float) -> int:
         """One communication step from ``t`` to ``t + h`` [s].

@@ -125,9 +125,9 @@ class FmuLoopEstimator(_Kept):
         names = input_names(arm.nq)
         outs = ["mass", "mass_std", *(f"com[{j}]" for j in (1, 2, 3))]
         outs += [*(f"com_std[{j}]" for j in (1, 2, 3))]
-        self.write = self.slave.real_writer(names)
-        self.read = self.slave.real_reader(outs)
-        self._flags = ["valid", "settled"]
+        self.write = self.slave.writer(names)
+        self.read = self.slave.reader(outs)
+        self.flags = self.slave.reader(["valid", "settled"])
         self._last_t: float | None = None
 
     def update(self, reads) -> None:
@@ -151,7 +151,7 @@ class FmuLoopEstimator(_Kept):
         self.slave.step(t, h)
         self._last_t = t
         out = self.read()
-        valid, settled = self.slave.get(self._flags)
+        valid, settled = self.flags()
         self.keep(out[0], out[1], out[2:5], out[5:8], bool(valid), bool(settled))
 
     def close(self) -> None:

@@ -120,9 +120,9 @@ class _UavProvider:
         self.motion = MountMotion(coupling)
         # the names every step reads and writes, bound once (each call then
         # costs about 1 µs instead of fmpy's 9)
-        self.read_outputs = slave.real_reader(coupling.output_names)
+        self.read_outputs = slave.reader(coupling.output_names)
         arm_inputs = [n for k in ARM_INPUTS for n in coupling.inputs.get(k, ())]
-        self.write_arm_inputs = slave.real_writer(arm_inputs) if arm_inputs else None
+        self.write_arm_inputs = slave.writer(arm_inputs) if arm_inputs else None
         self.payloads = [
             Payload(s.payload_mass, s.payload_com) for s in scenario.stages
         ]

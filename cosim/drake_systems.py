@@ -1,0 +1,151 @@
+"""FMUs as Drake systems: :class:`FmuSystem`, and the estimator as one.
+
+:class:`FmuSystem` wraps any co-simulation FMU (FMI 2.0 or 3.0, through
+:class:`~cosim.fmu.fmu_slave.FmuSlave`) as a Drake ``LeafSystem``: one
+vector input port per named group of FMU inputs, one vector output port per
+named group of outputs, and a periodic discrete update at the FMU's step
+``h``. The update at ``t_n = n h`` sets the inputs as the ports read them at
+``t_n``, runs ``doStep(t_n, h)`` and stores the outputs: like any discrete
+system, what the output ports show over ``(t_n, t_{n+1}]`` is the FMU at
+``t_n + h``.
+
+The FMU instance lives in the system, not in the Drake context: one
+simulation at a time, forwards from the start (a Simulator that clones or
+rewinds contexts would not rewind the FMU). :meth:`FmuSystem.close` frees
+it.
+
+:class:`EstimatorSystem` is the online estimator as such a system: the FMU
+that :func:`~cosim.fmu.export_fmu` exports, with ports ``q``, ``tau``,
+``v``, ``a``, ``base`` (13: quaternion x, y, z, w; ω and α in the mount
+frame; the acceleration in the world frame, gravity excluded) and
+``estimate`` (mass [kg], mass_std, com (3) [m, tool frame], com_std (3),
+valid, settled), ``mount_wrench`` (6) and ``total`` (mass, CoM (3) in the
+mount frame).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from dynamics import ArmModel
+
+from .fmu.fmu_slave import FmuSlave
+
+
+class FmuSystem(LeafSystem):
+    """A co-simulation FMU as a Drake system with named vector ports.
+
+    Args:
+        path: The ``.fmu`` file.
+        inputs: Port name → the FMU input names it carries, in order.
+        outputs: Port name → the FMU output names it carries, in order.
+        step: The FMU's communication step and the update period [s], > 0.
+        start_values: FMU name → value set before its initialisation.
+        start_time: Time of the first update [s].
+
+    Raises:
+        FmuError, FmuVariableError: As :class:`FmuSlave` (a name the FMU
+            does not have is named, with close ones).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        inputs: Mapping[str, Sequence[str]],
+        outputs: Mapping[str, Sequence[str]],
+        step: float,
+        start_values: Mapping[str, float] | None = None,
+        start_time: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if not step > 0:
+            raise ValueError(f"step {step!r} [s] must be > 0")
+        self.step = float(step)
+        self.slave = FmuSlave(path, "drake", start_values, start_time=start_time)
+        self.slave.check([n for ns in inputs.values() for n in ns], "input")
+        self.slave.check([n for ns in outputs.values() for n in ns])
+        self._inputs = [
+            (self.DeclareVectorInputPort(name, len(names)), self.slave.writer(names))
+            for name, names in inputs.items()
+        ]
+        self._outputs = []
+        for name, names in outputs.items():
+            read = self.slave.reader(names)
+            index = self.DeclareDiscreteState(BasicVector(read()))
+            self.DeclareStateOutputPort(name, index)
+            self._outputs.append((index, read))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.step, start_time, self._update)
+
+    def _update(self, context, state) -> None:
+        for port, write in self._inputs:
+            write(port.Eval(context))
+        self.slave.step(context.get_time(), self.step)
+        for index, read in self._outputs:
+            state.get_mutable_vector(index).SetFromVector(read())
+
+    def close(self) -> None:
+        """Free the FMU instance (the system cannot step after this)."""
+        self.slave.close()
+
+
+def _names(group: str, n: int) -> list[str]:
+    return [f"{group}[{i}]" for i in range(1, n + 1)]
+
+
+class EstimatorSystem(FmuSystem):
+    """The online estimator's exported FMU as a Drake system (module doc).
+
+    Args:
+        arm: The arm (default: the paper's).
+        calibration, **options: As for :func:`~cosim.fmu.export_fmu`.
+        period: The servo read period [s] (the update period).
+        fmi_version: 2 or 3.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel | None = None,
+        calibration=None,
+        *,
+        period: float = 0.02,
+        fmi_version: int = 2,
+        start_time: float = 0.0,
+        **options,
+    ) -> None:
+        from .fmu.estimator_fmu import export_fmu
+
+        arm = ArmModel.from_urdf() if arm is None else arm
+        nq = arm.nq
+        self._folder = tempfile.TemporaryDirectory(prefix="skyscale-drake-")
+        path = export_fmu(
+            Path(self._folder.name) / "estimator.fmu",
+            arm,
+            calibration,
+            fmi_version=fmi_version,
+            **options,
+        )
+        base = _names("base_quat", 4)
+        base += [n for g in ("omega", "domega", "acc") for n in _names(f"base_{g}", 3)]
+        inputs = {g: _names(g, nq) for g in ("q", "tau", "v", "a")} | {"base": base}
+        outputs = {
+            "estimate": [
+                "mass",
+                "mass_std",
+                *_names("com", 3),
+                *_names("com_std", 3),
+                "valid",
+                "settled",
+            ],
+            "mount_wrench": _names("mount_wrench", 6),
+            "total": ["total_mass", *_names("total_com", 3)],
+        }
+        super().__init__(path, inputs, outputs, period, start_time=start_time)
+
+    def close(self) -> None:
+        """Free the FMU and its folder."""
+        super().close()
+        self._folder.cleanup()
