@@ -8,7 +8,10 @@ and prints, per feed-forward, the peak and RMS altitude error and the peak
 tilt after the grasp, and the ratio of the estimate's peak altitude error to
 the arm-only one (issue 11's target: ≤ 1/5). Then the master's speed: the
 simulated time over the wall time (target ≥ 10× real time), median of three
-runs, at coupling steps of 2 and 10 ms.
+runs at the 2 ms coupling step, beside the Drake servo simulation alone on
+the same scenario (what bounds it). Coarser coupling steps are not offered:
+at 10 ms the coupled loop oscillates at the read rate, and with the estimate
+fed forward the UAV flipped (``--step 0.01`` shows it).
 """
 
 from __future__ import annotations
@@ -16,9 +19,11 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import time
 
 from cosim.evaluation import fit_calibration
-from cosim.fmu.closed_loop import MODES, run_closed_loop
+from cosim.fmu.closed_loop import MODES, grasp_scenario, run_closed_loop
+from cosim.simulation import simulate
 from dynamics import ArmModel
 
 
@@ -26,6 +31,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 10, 20])
     parser.add_argument("--no-speed", action="store_true", help="skip the speed runs")
+    parser.add_argument(
+        "--step", type=float, default=0.002, help="coupling step [s] (default 2 ms)"
+    )
     args = parser.parse_args()
     calibration = fit_calibration(ArmModel.from_urdf())
     print(
@@ -33,7 +41,8 @@ def main() -> None:
         f"{'tilt peak':>9}   (mm, mm, °)"
     )
     for seed in args.seeds:
-        runs = {r.mode: r for r in run_closed_loop(calibration=calibration, seed=seed)}
+        runs = run_closed_loop(calibration=calibration, seed=seed, step=args.step)
+        runs = {r.mode: r for r in runs}
         for mode in MODES:
             r = runs[mode]
             print(
@@ -44,19 +53,28 @@ def main() -> None:
             ratio = runs[mode].altitude_peak / runs["arm"].altitude_peak
             print(f"{seed:>4} peak altitude, {mode} / arm: {ratio:.3f}  (target ≤ 0.2)")
     simulated = 2.0 + 3.0 + 5.0  # settle + hover + held [s]
-    for step in () if args.no_speed else (0.002, 0.01):
-        for mode in ("arm", "estimate"):
-            walls = [
-                run_closed_loop(calibration=calibration, modes=[mode], step=step)[
-                    0
-                ].seconds
-                for _ in range(3)
-            ]
-            print(
-                f"master, coupling step {step * 1000:4.0f} ms, {mode:<8}: "
-                f"{simulated / statistics.median(walls):5.1f}× real time "
-                "(target ≥ 10×)"
-            )
+    if args.no_speed:
+        return
+    alone = []
+    for _ in range(3):
+        started = time.perf_counter()
+        simulate(grasp_scenario())
+        alone.append(time.perf_counter() - started)
+    print(
+        f"Drake servo simulation alone: {simulated / statistics.median(alone):5.1f}× "
+        "real time"
+    )
+    for mode in ("arm", "estimate"):
+        walls = [
+            run_closed_loop(calibration=calibration, modes=[mode], step=args.step)[
+                0
+            ].seconds
+            for _ in range(3)
+        ]
+        print(
+            f"master, coupling step {args.step * 1000:g} ms, {mode:<8}: "
+            f"{simulated / statistics.median(walls):5.1f}× real time (target ≥ 10×)"
+        )
 
 
 if __name__ == "__main__":

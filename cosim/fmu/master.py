@@ -55,6 +55,10 @@ from .uav_coupling import MountMotion, MountSample, UavCoupling
 #: The coupling's input keys the arm feeds, in the order they are written.
 ARM_INPUTS = ("wrench", "payload_mass", "payload_com")
 
+#: Joint travel [rad] after which the fed-forward centre of mass is worked
+#: out again: 1 mrad moves it 0.15 mm at the paper arm's 0.18 m reach.
+HANGING_TRAVEL = 1e-3
+
 #: What the UAV's controller may be told of the payload.
 FEED_FORWARDS = ("true", "estimate", "valid", "arm")
 
@@ -114,6 +118,7 @@ class _UavProvider:
         )
         self.estimator, self.fed = estimator, fed
         self.mass_properties = arm.casadi_twin().mass_properties
+        self._hanging_at: tuple | None = None  # (told payload, q [rad])
         if estimator is not None:  # simulate decodes each read only if asked
             self.after_read = estimator.update
         self.every = coupling.steps_per_coupling
@@ -178,12 +183,8 @@ class _UavProvider:
         if self.filtered is None:
             self.filtered = a
         self.filtered = self.filtered + self.alpha * (a - self.filtered)
-        return BaseMotion(
-            motion.orientation_xyzw,
-            motion.angular_velocity,
-            self.filtered[:3],
-            self.filtered[3:],
-        )
+        row = np.r_[motion.orientation_xyzw, motion.angular_velocity, self.filtered]
+        return next(BaseMotion.from_rows(row[None, :]))  # cheaper than one-by-one
 
     def _arm_inputs(self, q, wrench, payload) -> np.ndarray:
         """The FMU's arm inputs, in :data:`ARM_INPUTS` order: the wrench, and
@@ -196,13 +197,25 @@ class _UavProvider:
                 told = self.estimator.payload(self.fed)
             else:
                 told = payload if self.fed == "true" else None
-            # ArmModel.composite_inertia's mass and CoM, through the twin:
-            # its whole RigidInertia (checked) costs 10x more every step
+            values["payload_mass"], values["payload_com"] = self._hanging(q, told)
+        return np.concatenate([values[k] for k in ARM_INPUTS if k in inputs])
+
+    def _hanging(self, q, told) -> tuple[list[float], np.ndarray]:
+        """Mass [kg] and CoM [m, mount frame] of arm plus ``told`` payload:
+        :meth:`ArmModel.composite_inertia`'s, through the twin, and again
+        only when the told payload changes or a joint has moved past
+        :data:`HANGING_TRAVEL` (a held arm barely moves from step to step)."""
+        last = self._hanging_at
+        if (
+            last is None
+            or last[0] is not told
+            or np.abs(q - last[1]).max() > HANGING_TRAVEL
+        ):
             pi = np.zeros(10) if told is None else told.dynamic_parameters()
             mass, com = self.mass_properties(q, pi)
-            values["payload_mass"] = [float(mass)]
-            values["payload_com"] = np.asarray(com).ravel()
-        return np.concatenate([values[k] for k in ARM_INPUTS if k in inputs])
+            self._hanging_value = ([float(mass)], np.asarray(com).ravel())
+            self._hanging_at = (told, np.array(q, dtype=float))
+        return self._hanging_value
 
 
 def _check_names(slave: FmuSlave, coupling: UavCoupling) -> None:

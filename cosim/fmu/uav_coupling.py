@@ -145,7 +145,11 @@ class UavCoupling:
         constants: Input name → value, set every step.
         tables: Input name → ``(t [s], value)`` rows, held piecewise constant.
         parameters: Name → value, set before the FMU's initialisation.
-        step: Coupling step [s]: a multiple of the arm's 2 ms step.
+        step: Coupling step [s]: a multiple of the arm's 2 ms step. Keep
+            the default with a UAV that reacts to the arm: coupled to
+            skyscale's UAV FMU at 10 ms the loop oscillates at the read
+            rate, and with the estimate fed forward the UAV flipped
+            (``benchmarks/bench_closed_loop.py --step 0.01``).
         inertia_filter: Time constant [s] of the first-order filter on the
             UAV's acceleration that enters the arm's wrench (the master's
             doc says why); None: five coupling steps; 0: none (explicit,
