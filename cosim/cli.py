@@ -253,7 +253,9 @@ def _cmd_demo_uav(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_arm_options(parser: argparse.ArgumentParser) -> None:
+def _add_arm_options(
+    parser: argparse.ArgumentParser, calibration: bool = False
+) -> None:
     parser.add_argument(
         "--urdf", default=None, help="URDF file (default: the paper's arm)"
     )
@@ -269,6 +271,10 @@ def _add_arm_options(parser: argparse.ArgumentParser) -> None:
         default="gripper",
         help="tool link (default: gripper)",
     )
+    if calibration:
+        parser.add_argument(
+            "--calibration", help="servo calibration JSON (skyscale calibrate)"
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -300,10 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     fit = sub.add_parser("fit", help="estimate the payload of a saved recording")
     fit.add_argument("recording", help="a .npz file written by Recording.save")
-    _add_arm_options(fit)
-    fit.add_argument(
-        "--calibration", help="servo calibration JSON (skyscale calibrate)"
-    )
+    _add_arm_options(fit, calibration=True)
     fit.add_argument(
         "--noise-std",
         type=float,
@@ -352,10 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="export the online estimator as a standalone co-simulation FMU",
     )
     export.add_argument("output", help="the .fmu file to write")
-    _add_arm_options(export)
-    export.add_argument(
-        "--calibration", help="servo calibration JSON (skyscale calibrate)"
-    )
+    _add_arm_options(export, calibration=True)
     export.add_argument(
         "--com",
         type=_com,

@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import math
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -151,8 +152,6 @@ def run_closed_loop(
         hover, held: Stage lengths [s].
         progress: Called with one line per run.
     """
-    import time
-
     from ..evaluation import fit_calibration
 
     arm = ArmModel.from_urdf()
