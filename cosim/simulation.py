@@ -143,16 +143,11 @@ def simulate(
     (:func:`cosim.fmu.master.run_cosimulation`, Python estimator off);
     ``provider`` replaces the scenario's base motion (what that master uses),
     and if it has ``after_read(reads)`` it is handed each read as the bus
-    reads it, the last sample of ``reads``: a :class:`~estimator.Recording`
-    of it and the read before, decoded as the returned recording's rows (the
-    last one's ``a`` from the two), for an estimator in the loop.
+    reads it (:class:`ArmSimulation`'s ``on_read``), for an estimator in
+    the loop.
 
     Raises:
-        ScenarioError: A pose outside the joint limits, servos that do not
-            match the arm, servos on different supplies, a ``read_jitter``
-            not below the read period, a ``step`` outside (0, half the read
-            period], or an arm whose non-zero armature differs from the
-            servos' rotor inertia — before anything is simulated.
+        ScenarioError: As :class:`ArmSimulation`, before anything is simulated.
     """
     if provider is None and getattr(scenario, "uav", None) is not None:
         from .fmu.master import run_cosimulation
@@ -160,164 +155,258 @@ def simulate(
         return run_cosimulation(
             scenario, scenario.uav, arm=arm, servo=servo, seed=seed, estimator=None
         ).recording
-    arm = ArmModel.from_urdf() if arm is None else arm
-    servos = paper_servos() if servo is None else tuple(servo)
-    if len(servos) != arm.nq:
-        raise ScenarioError(
-            "servo", len(servos), f"needs one servo per joint ({arm.nq})"
-        )
-    scenario.check_limits(arm.lower_limits, arm.upper_limits)
-    volts = {s.voltage for s in servos}
-    if len(volts) > 1:  # the readings are decoded at one supply
-        raise ScenarioError(
-            "servo.voltage", sorted(volts), "must be the same for every servo"
-        )
-    if not (np.isfinite(step) and 0 < step <= 0.5 / scenario.rate):
-        raise ScenarioError("step", step, f"must be in (0, {0.5 / scenario.rate}] s")
-    jitter = np.array([s.read_jitter for s in servos])
-    if jitter.max() >= 1.0 / scenario.rate:
-        raise ScenarioError(
-            "servo.read_jitter",
-            float(jitter.max()),
-            f"must be below the read period {1.0 / scenario.rate} s",
-        )
-    plant = ArmPlant(_with_rotor_inertia(arm, servos))
-    controller = ServoController(servos)
-    specs = [s.spec for s in servos]
-    coulomb = np.array([s.coulomb for s in servos])
-    stiction = np.array([s.stiction for s in servos])
-    viscous = np.array([s.viscous for s in servos])
-    deg_per_tick = np.array([s.deg_per_tick for s in specs])
-    centre = np.array([s.centre_tick for s in specs])
-    goals = [
-        np.array(
-            [
-                sp.rad_to_ticks(a)
-                for sp, a in zip(specs, np.radians(st.pose_deg), strict=True)
-            ]
-        )
-        for st in scenario.stages
-    ]
-    attitudes = [stage_attitude(st) for st in scenario.stages]
-    # settling: the UAV hovers at the first stage's attitude
-    settling = BaseState(attitudes[0])
-    starts = scenario.starts
-    ends = list(starts[1:])
-    latency = np.array([s.latency for s in servos])  # each servo's own [s]
-    # the last steps (_Step), for the readings' jitter and latency
-    history: deque = deque(
-        maxlen=int(np.ceil((latency.max() + jitter.max()) / step)) + 2
-    )
-
-    n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
-    read_times = np.arange(n_reads) / scenario.rate
-    load_noise = np.array([s.load_noise for s in servos])
-    load_noise = load_noise * np.random.default_rng(seed).standard_normal(
-        (n_reads, arm.nq)
-    )
-    # when each read really samples each servo: its nominal time, a random
-    # phase of the control loop later (its own stream: the noise stays put)
-    sampled = read_times[:, None] + jitter * np.random.default_rng([seed, 1]).uniform(
-        size=(n_reads, arm.nq)
-    )
-    due_at = sampled.max(axis=1)  # the step at which every servo has answered
-    rows = {key: [] for key in (*_REGISTERS, *_TRUTH, "base", "stage")}
-    offset = np.array([s.load_offset for s in servos])
     on_read = getattr(provider, "after_read", None)
-    q = scenario.start_pose()
-    v = np.zeros(arm.nq)
-    stage_index = -1
-    next_read = 0
-    n_steps = int(np.ceil((scenario.duration + scenario.settle) / step))
-    for i in range(n_steps + 1):
-        t = -scenario.settle + i * step
-        k = bisect.bisect_right(ends, t)  # the stage running at t (first before 0)
-        stage = scenario.stages[k]
-        if k != stage_index:
-            plant.set_payload(stage.payload_mass, stage.payload_com)
-            stage_index = k
-        if provider is not None:
-            base = provider.base(t, k)
-        elif t < 0:
-            base = settling
+    run = ArmSimulation(scenario, arm, servo, seed, step, on_read=on_read)
+    while not run.done:
+        if provider is None:
+            run.advance(run.scenario_base())
         else:
-            base = base_state(stage, t - starts[k], attitudes[k])
+            t, k = run.t, run.stage
+            base = provider.base(t, k)
+            q, v, vdot = run.advance(base)
+            provider.after_step(t, k, q, v, vdot, base)
+    return run.recording()
+
+
+class ArmSimulation:
+    """The arm and its servos, one simulation step at a time (:func:`simulate`).
+
+    Step it with :meth:`advance` while not :attr:`done` (each step from
+    :attr:`t` [s], in the stage :attr:`stage`), the mount's motion given per
+    step (the scenario's own: :meth:`scenario_base`), then take the
+    :meth:`recording`. ``on_read(reads)``, if given, is called with each read
+    as the bus completes it: a :class:`~estimator.Recording` of it and the
+    read before, decoded as the final recording's rows (the last one's ``a``
+    from the two).
+
+    Args:
+        scenario, arm, servo, seed, step: As :func:`simulate`.
+        on_read: Called with each read (above).
+
+    Raises:
+        ScenarioError: A pose outside the joint limits, servos that do not
+            match the arm, servos on different supplies, a ``read_jitter``
+            not below the read period, a ``step`` outside (0, half the read
+            period], or an arm whose non-zero armature differs from the
+            servos' rotor inertia.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        arm: ArmModel | None = None,
+        servo: Sequence[ServoModel] | None = None,
+        seed: int = 0,
+        step: float = STEP,
+        *,
+        on_read=None,
+    ) -> None:
+        arm = ArmModel.from_urdf() if arm is None else arm
+        servos = paper_servos() if servo is None else tuple(servo)
+        if len(servos) != arm.nq:
+            raise ScenarioError(
+                "servo", len(servos), f"needs one servo per joint ({arm.nq})"
+            )
+        scenario.check_limits(arm.lower_limits, arm.upper_limits)
+        volts = {s.voltage for s in servos}
+        if len(volts) > 1:  # the readings are decoded at one supply
+            raise ScenarioError(
+                "servo.voltage", sorted(volts), "must be the same for every servo"
+            )
+        if not (np.isfinite(step) and 0 < step <= 0.5 / scenario.rate):
+            raise ScenarioError(
+                "step", step, f"must be in (0, {0.5 / scenario.rate}] s"
+            )
+        jitter = np.array([s.read_jitter for s in servos])
+        if jitter.max() >= 1.0 / scenario.rate:
+            raise ScenarioError(
+                "servo.read_jitter",
+                float(jitter.max()),
+                f"must be below the read period {1.0 / scenario.rate} s",
+            )
+        self.scenario, self.arm, self.step = scenario, arm, step
+        self.servos, self.on_read = servos, on_read
+        self.plant = ArmPlant(_with_rotor_inertia(arm, servos))
+        self.controller = ServoController(servos)
+        self.specs = specs = [s.spec for s in servos]
+        self.coulomb = np.array([s.coulomb for s in servos])
+        self.stiction = np.array([s.stiction for s in servos])
+        self.viscous = np.array([s.viscous for s in servos])
+        self.deg_per_tick = np.array([s.deg_per_tick for s in specs])
+        self.centre = np.array([s.centre_tick for s in specs])
+        self.goals = [
+            np.array(
+                [
+                    sp.rad_to_ticks(a)
+                    for sp, a in zip(specs, np.radians(st.pose_deg), strict=True)
+                ]
+            )
+            for st in scenario.stages
+        ]
+        self.attitudes = [stage_attitude(st) for st in scenario.stages]
+        # settling: the UAV hovers at the first stage's attitude
+        self.settling = BaseState(self.attitudes[0])
+        self.starts = scenario.starts
+        self.ends = list(self.starts[1:])
+        self.latency = np.array([s.latency for s in servos])  # each servo's own [s]
+        # the last steps (_Step), for the readings' jitter and latency
+        self.history: deque = deque(
+            maxlen=int(np.ceil((self.latency.max() + jitter.max()) / step)) + 2
+        )
+        self.n_reads = n_reads = int(np.floor(scenario.duration * scenario.rate + 1e-9))
+        self.read_times = np.arange(n_reads) / scenario.rate
+        load_noise = np.array([s.load_noise for s in servos])
+        self.load_noise = load_noise * np.random.default_rng(seed).standard_normal(
+            (n_reads, arm.nq)
+        )
+        # when each read really samples each servo: its nominal time, a random
+        # phase of the control loop later (its own stream: the noise stays put)
+        self.sampled = self.read_times[:, None] + jitter * np.random.default_rng(
+            [seed, 1]
+        ).uniform(size=(n_reads, arm.nq))
+        self.due_at = self.sampled.max(axis=1)  # every servo has answered
+        self.rows: dict[str, list] = {
+            key: [] for key in (*_REGISTERS, *_TRUTH, "base", "stage")
+        }
+        self.offset = np.array([s.load_offset for s in servos])
+        self.q = scenario.start_pose()
+        self.v = np.zeros(arm.nq)
+        self._stage_index = -1
+        self.next_read = 0
+        self._i = 0
+        self.n_steps = int(np.ceil((scenario.duration + scenario.settle) / step))
+
+    @property
+    def done(self) -> bool:
+        """Every step has run."""
+        return self._i > self.n_steps
+
+    @property
+    def t(self) -> float:
+        """Time of the next step's start [s] (the settling runs before 0)."""
+        return -self.scenario.settle + self._i * self.step
+
+    @property
+    def stage(self) -> int:
+        """Index of the stage running at :attr:`t` (the first before 0)."""
+        return bisect.bisect_right(self.ends, self.t)
+
+    def scenario_base(self) -> BaseState:
+        """The scenario's own motion of the mount for the next step."""
+        t, k = self.t, self.stage
+        if t < 0:
+            return self.settling
+        return base_state(
+            self.scenario.stages[k], t - self.starts[k], self.attitudes[k]
+        )
+
+    def advance(self, base: BaseState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One step from :attr:`t` with the mount moving as ``base``.
+
+        Returns:
+            The joint angles [rad] and speeds [rad/s] at the step's start,
+            and the joint accelerations over it [rad/s²].
+        """
+        t, k = self.t, self.stage
+        stage = self.scenario.stages[k]
+        if k != self._stage_index:
+            self.plant.set_payload(stage.payload_mass, stage.payload_com)
+            self._stage_index = k
+        q, v, step = self.q, self.v, self.step
         # the encoder, rounded as ServoSpec.rad_to_ticks does (without its
         # checks: this runs every step)
-        ticks = np.rint(np.degrees(q) / deg_per_tick) + centre
-        duty = controller.duty(goals[k], ticks, step)
-        motor = controller.motor_torque(duty, v)
-        mass, rhs = plant.dynamics(q, v, base)
+        ticks = np.rint(np.degrees(q) / self.deg_per_tick) + self.centre
+        duty = self.controller.duty(self.goals[k], ticks, step)
+        motor = self.controller.motor_torque(duty, v)
+        mass, rhs = self.plant.dynamics(q, v, base)
         friction, v_next, held = friction_step(
-            mass, rhs + motor - viscous * v, v, step, coulomb, stiction
+            mass, rhs + motor - self.viscous * v, v, step, self.coulomb, self.stiction
         )
-        history.append(
-            _Step(t, ticks, duty, v_next, motor + friction - viscous * v, q, held, base)
+        self.history.append(
+            _Step(
+                t,
+                ticks,
+                duty,
+                v_next,
+                motor + friction - self.viscous * v,
+                q,
+                held,
+                base,
+            )
         )
-        while next_read < n_reads and t + 1e-12 >= due_at[next_read]:
-            # per joint the newest step at its sampling time: its registers
-            # less its latency, the truth without (the oldest kept until then)
-            times = np.array([entry.t for entry in history])
-            now = sampled[next_read]
-            for lag, names in ((latency, _REGISTERS), (np.zeros(arm.nq), _TRUTH)):
-                due = (times[:, None] <= (now - lag)[None, :] + 1e-12).sum(axis=0)
-                pick = np.maximum(due - 1, 0)
-                for name in names:
-                    rows[name].append(
-                        np.array(
-                            [getattr(history[p], name)[j] for j, p in enumerate(pick)]
-                        )
-                    )
-            # the UAV's motion at the read's time stamp (its IMU is not the bus)
-            at = int((times <= read_times[next_read] + 1e-12).sum()) - 1
-            rows["base"].append(history[max(at, 0)].base.motion_vector())
-            rows["stage"].append(bisect.bisect_right(ends, read_times[next_read]))
-            if on_read is not None:
-                # this read and the one before: a is their speeds' difference
-                pair = slice(max(next_read - 1, 0), next_read + 1)
-                window = _bus_recording(
-                    specs,
-                    servos[0].voltage,
-                    read_times[pair],
+        while (
+            self.next_read < self.n_reads and t + 1e-12 >= self.due_at[self.next_read]
+        ):
+            self._read(self.next_read)
+            self.next_read += 1
+        self.q = q + step * v_next
+        self.v = v_next
+        self._i += 1
+        return q, v, (v_next - v) / step
+
+    def _read(self, n: int) -> None:
+        """Read ``n`` from the steps kept: per joint the newest step at its
+        sampling time, its registers less its latency, the truth without."""
+        history, rows, nq = self.history, self.rows, self.arm.nq
+        times = np.array([entry.t for entry in history])
+        now = self.sampled[n]
+        for lag, names in ((self.latency, _REGISTERS), (np.zeros(nq), _TRUTH)):
+            due = (times[:, None] <= (now - lag)[None, :] + 1e-12).sum(axis=0)
+            pick = np.maximum(due - 1, 0)
+            for name in names:
+                rows[name].append(
+                    np.array([getattr(history[p], name)[j] for j, p in enumerate(pick)])
+                )
+        # the UAV's motion at the read's time stamp (its IMU is not the bus)
+        at = int((times <= self.read_times[n] + 1e-12).sum()) - 1
+        rows["base"].append(history[max(at, 0)].base.motion_vector())
+        rows["stage"].append(bisect.bisect_right(self.ends, self.read_times[n]))
+        if self.on_read is not None:
+            # this read and the one before: a is their speeds' difference
+            pair = slice(max(n - 1, 0), n + 1)
+            self.on_read(
+                _bus_recording(
+                    self.specs,
+                    self.servos[0].voltage,
+                    self.read_times[pair],
                     np.array(rows["ticks"][pair]),
                     *_bus_registers(
-                        specs,
-                        offset,
+                        self.specs,
+                        self.offset,
                         np.array(rows["duty"][pair]),
                         np.array(rows["speed"][pair]),
-                        load_noise[pair],
+                        self.load_noise[pair],
                     ),
                     np.array(rows["base"][pair]),
                 )
-                on_read(window)
-            next_read += 1
-        if provider is not None:
-            provider.after_step(t, k, q, v, (v_next - v) / step, base)
-        q = q + step * v_next
-        v = v_next
-    duties = np.reshape(rows["duty"], (n_reads, arm.nq))
-    speeds = np.reshape(rows["speed"], (n_reads, arm.nq))
-    load_register, speed_register = _bus_registers(
-        specs, offset, duties, speeds, load_noise
-    )
-    stage_of = np.array(rows["stage"])
-    masses = np.array([scenario.stages[j].payload_mass for j in stage_of])
-    coms = np.array([scenario.stages[j].payload_com for j in stage_of])
-    truth = {
-        "mass": masses,
-        "com": coms,
-        "tau": np.array(rows["tau"]),
-        "q": np.array(rows["q"]),
-        "stuck": np.array(rows["stuck"], dtype=float),
-        "stage": stage_of.astype(float),
-    }
-    return _bus_recording(
-        specs,
-        servos[0].voltage,
-        read_times,
-        np.array(rows["ticks"]),
-        load_register,
-        speed_register,
-        np.array(rows["base"]),
-        truth,
-    )
+            )
+
+    def recording(self) -> Recording:
+        """What the bus read so far, with the truth (:func:`simulate`)."""
+        rows, nq = self.rows, self.arm.nq
+        n = len(rows["stage"])
+        duties = np.reshape(rows["duty"], (n, nq))
+        speeds = np.reshape(rows["speed"], (n, nq))
+        load_register, speed_register = _bus_registers(
+            self.specs, self.offset, duties, speeds, self.load_noise[:n]
+        )
+        stages = self.scenario.stages
+        stage_of = np.array(rows["stage"], dtype=int)
+        truth = {
+            "mass": np.array([stages[j].payload_mass for j in stage_of]),
+            "com": np.reshape([stages[j].payload_com for j in stage_of], (n, 3)),
+            "tau": np.reshape(rows["tau"], (n, nq)),
+            "q": np.reshape(rows["q"], (n, nq)),
+            "stuck": np.reshape(rows["stuck"], (n, nq)).astype(float),
+            "stage": stage_of.astype(float),
+        }
+        return _bus_recording(
+            self.specs,
+            self.servos[0].voltage,
+            self.read_times[:n],
+            np.reshape(rows["ticks"], (n, nq)),
+            load_register,
+            speed_register,
+            np.reshape(rows["base"], (n, 13)),
+            truth,
+        )
