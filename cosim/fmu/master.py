@@ -47,7 +47,7 @@ from dynamics import ArmModel, BaseMotion, Payload
 from ..exceptions import ScenarioError
 from ..plant import BaseState
 from ..scenario import Scenario
-from ..simulation import STEP, simulate
+from ..simulation import STEP, ArmSimulation
 from .fmu_slave import FmuSlave
 from .loop_estimator import FmuLoopEstimator, PythonLoopEstimator
 from .uav_coupling import MountMotion, MountSample, UavCoupling
@@ -104,35 +104,44 @@ class CosimResult:
     estimates: dict
 
 
-class _UavProvider:
-    """The UAV FMU as :class:`cosim.simulation.BaseProvider`."""
+class UavLink:
+    """The master's coupling logic, apart from how the UAV is stepped.
+
+    One coupling step h from ``t0``: :meth:`motion` turns the UAV's outputs
+    at ``t0`` (:attr:`UavCoupling.output_names` order) into the mount's
+    motion the arm runs on; after each arm step, :meth:`after_step` hands
+    over the arm's state and returns, after the last step of the
+    interval, the UAV's inputs over [t0, t0 + h] (:attr:`input_names`
+    order: the arm's wrench and feed-forward, then the constants and
+    tables at ``t0``), else ``None``. :func:`run_cosimulation` steps the
+    UAV FMU with them; :class:`cosim.drake_loop.ArmSystem` puts them on a
+    Drake port.
+
+    Args:
+        scenario: The scenario (its stages' payloads).
+        coupling: The :class:`UavCoupling`.
+        arm: The arm.
+        estimator: What :meth:`payload` is asked of for the feed-forward (a
+            loop estimator, :mod:`cosim.fmu.loop_estimator`), or ``None``.
+        fed: One of :data:`FEED_FORWARDS`.
+    """
 
     def __init__(
-        self, scenario: Scenario, coupling: UavCoupling, slave, arm, estimator, fed
+        self, scenario: Scenario, coupling: UavCoupling, arm, estimator, fed
     ) -> None:
-        self.scenario, self.coupling, self.slave, self.arm = (
-            scenario,
-            coupling,
-            slave,
-            arm,
-        )
+        self.scenario, self.coupling, self.arm = scenario, coupling, arm
         self.estimator, self.fed = estimator, fed
         self.mass_properties = arm.casadi_twin().mass_properties
         self._hanging_at: tuple | None = None  # (told payload, q [rad])
-        if estimator is not None:  # simulate decodes each read only if asked
-            self.after_read = estimator.update
         self.every = coupling.steps_per_coupling
-        self.motion = MountMotion(coupling)
-        # the names every step reads and writes, bound once (each call then
-        # costs about 1 µs instead of fmpy's 9)
-        self.read_outputs = slave.reader(coupling.output_names)
-        arm_inputs = [n for k in ARM_INPUTS for n in coupling.inputs.get(k, ())]
-        self.write_arm_inputs = slave.writer(arm_inputs) if arm_inputs else None
+        self.motion_of = MountMotion(coupling)
+        arm_names = [n for k in ARM_INPUTS for n in coupling.inputs.get(k, ())]
+        self.others = (*coupling.constants, *coupling.tables)
+        self.input_names = (*arm_names, *self.others)
         self.payloads = [
             Payload(s.payload_mass, s.payload_com) for s in scenario.stages
         ]
         self.count = 0
-        self.state: MovingBaseState | None = None
         tau = coupling.inertia_filter
         self.alpha = 1.0 if tau == 0 else -np.expm1(-coupling.step / tau)
         self.filtered: np.ndarray | None = None  # α [rad/s²], a [m/s²]
@@ -141,22 +150,28 @@ class _UavProvider:
             k: [] for k in ("t", "position", "velocity", "base", "wrench")
         }
 
-    def base(self, t: float, stage: int) -> BaseState:
-        if self.count % self.every == 0:
-            sample = self.motion.update(self.read_outputs())
-            self.state = MovingBaseState(sample)
-            self.rows["t"].append(t)
-            self.rows["position"].append(sample.position)
-            self.rows["velocity"].append(sample.velocity)
-            self.rows["base"].append(sample.base)
-        return self.state
+    @property
+    def at_coupling(self) -> bool:
+        """The next arm step starts a coupling step."""
+        return self.count % self.every == 0
 
-    def after_step(self, t, stage, q, v, vdot, base) -> None:
+    def motion(self, t: float, outputs) -> MovingBaseState:
+        """The mount's motion over the coupling step from ``t`` [s]."""
+        sample = self.motion_of.update(outputs)
+        self.rows["t"].append(t)
+        self.rows["position"].append(sample.position)
+        self.rows["velocity"].append(sample.velocity)
+        self.rows["base"].append(sample.base)
+        return MovingBaseState(sample)
+
+    def after_step(self, t, stage, q, v, vdot, base) -> np.ndarray | None:
+        """The arm has stepped from ``t`` (:meth:`ArmSimulation.advance`'s
+        returns): the UAV's inputs if that ends a coupling step, else None."""
         if self.count % self.every == 0:
             self.t_start, self.v_start = t, np.array(v, dtype=float)
         self.count += 1
         if self.count % self.every:
-            return  # the arm is still inside this coupling step
+            return None  # the arm is still inside this coupling step
         # The arm has run through [t_start, t_start + h] on the UAV's motion
         # at t_start; the UAV now follows over the same interval with the
         # arm's mean wrench there: the joints' mean acceleration over it is
@@ -169,12 +184,11 @@ class _UavProvider:
         payload = self.payloads[stage]
         wrench = self.arm.mount_wrench(q, v, mean_vdot, self._inertial(base), payload)
         self.rows["wrench"].append(wrench)
-        if self.write_arm_inputs is not None:
-            self.write_arm_inputs(self._arm_inputs(q, wrench, payload))
-        others = self.coupling.input_values(self.t_start)
-        if others:
-            self.slave.set(others)
-        self.slave.step(self.t_start, h)
+        values = self._arm_inputs(q, wrench, payload)
+        if self.others:
+            table = self.coupling.input_values(self.t_start)
+            values = np.r_[values, [table[n] for n in self.others]]
+        return values
 
     def _inertial(self, base) -> BaseMotion:
         """The UAV's motion for the wrench: its accelerations filtered."""
@@ -198,7 +212,9 @@ class _UavProvider:
             else:
                 told = payload if self.fed == "true" else None
             values["payload_mass"], values["payload_com"] = self._hanging(q, told)
-        return np.concatenate([values[k] for k in ARM_INPUTS if k in inputs])
+        return np.concatenate(
+            [np.ravel(values[k]) for k in ARM_INPUTS if k in inputs] or [np.zeros(0)]
+        )
 
     def _hanging(self, q, told) -> tuple[list[float], np.ndarray]:
         """Mass [kg] and CoM [m, mount frame] of arm plus ``told`` payload:
@@ -216,6 +232,11 @@ class _UavProvider:
             self._hanging_value = ([float(mass)], np.asarray(com).ravel())
             self._hanging_at = (told, np.array(q, dtype=float))
         return self._hanging_value
+
+    def trajectory(self) -> dict[str, np.ndarray]:
+        """:attr:`CosimResult.uav`: the coupling steps that ran to their end."""
+        n = len(self.rows["wrench"])  # the last read may have no step after it
+        return {k: np.array(v[:n]) for k, v in self.rows.items()}
 
 
 def _check_names(slave: FmuSlave, coupling: UavCoupling) -> None:
@@ -286,12 +307,25 @@ def run_cosimulation(
     try:
         with FmuSlave(uav.fmu, "uav", dict(uav.parameters), start_time=start) as slave:
             _check_names(slave, uav)
-            provider = _UavProvider(scenario, uav, slave, arm, loop, feed_forward)
-            recording = simulate(scenario, arm, servo, seed, STEP, provider=provider)
+            link = UavLink(scenario, uav, arm, loop, feed_forward)
+            # the names every step reads and writes, bound once (each call
+            # then costs about 1 µs instead of fmpy's 9)
+            read = slave.reader(uav.output_names)
+            write = slave.writer(link.input_names) if link.input_names else None
+            on_read = None if loop is None else loop.update
+            run = ArmSimulation(scenario, arm, servo, seed, STEP, on_read=on_read)
+            while not run.done:
+                t, k = run.t, run.stage
+                if link.at_coupling:
+                    base = link.motion(t, read())
+                inputs = link.after_step(t, k, *run.advance(base), base)
+                if inputs is not None:
+                    if write is not None:
+                        write(inputs)
+                    slave.step(link.t_start, uav.step)
+            recording = run.recording()
     finally:
         if loop is not None:
             loop.close()
-    n = len(provider.rows["wrench"])  # the last read may have no step after it
-    trajectory = {k: np.array(v[:n]) for k, v in provider.rows.items()}
     estimates = {} if loop is None else loop.arrays()
-    return CosimResult(recording, trajectory, estimates)
+    return CosimResult(recording, link.trajectory(), estimates)
