@@ -39,13 +39,28 @@ from .fmu.fmu_slave import FmuSlave
 class FmuSystem(LeafSystem):
     """A co-simulation FMU as a Drake system with named vector ports.
 
+    Periodic (the default): the update at Drake time ``offset + n h`` runs
+    ``doStep(start_time + n h, h)``. ``offset`` sets when, in a diagram,
+    the FMU steps relative to other systems' updates at the same period
+    (:mod:`cosim.drake_loop` steps the UAV half an arm step after the arm,
+    so that it sees the arm's newest wrench, as the master does).
+
+    Clocked (``clock=True``): an extra input port ``clock`` (2: a sample
+    counter, the sample's time t [s]); the updates every ``step`` only poll
+    it, and each new counter value (0: none yet) runs one
+    ``doStep(t, t − t_last)`` (0 at the first): for an FMU that steps once
+    per sample of an aperiodic source, such as the estimator per servo read.
+
     Args:
         path: The ``.fmu`` file.
         inputs: Port name → the FMU input names it carries, in order.
         outputs: Port name → the FMU output names it carries, in order.
-        step: The FMU's communication step and the update period [s], > 0.
+        step: The FMU's communication step (clocked: the polling period) and
+            the update period [s], > 0.
         start_values: FMU name → value set before its initialisation.
-        start_time: Time of the first update [s].
+        start_time: The FMU's time at its first update [s].
+        offset: Drake time of the first update [s], ≥ 0.
+        clock: Clocked (above).
 
     Raises:
         FmuError, FmuVariableError: As :class:`FmuSlave` (a name the FMU
@@ -60,14 +75,21 @@ class FmuSystem(LeafSystem):
         step: float,
         start_values: Mapping[str, float] | None = None,
         start_time: float = 0.0,
+        *,
+        offset: float = 0.0,
+        clock: bool = False,
     ) -> None:
         super().__init__()
         if not step > 0:
             raise ValueError(f"step {step!r} [s] must be > 0")
-        self.step = float(step)
+        if not offset >= 0:
+            raise ValueError(f"offset {offset!r} [s] must be >= 0")
+        self.step, self.offset, self.start_time = float(step), float(offset), start_time
         self.slave = FmuSlave(path, "drake", start_values, start_time=start_time)
         self.slave.check([n for ns in inputs.values() for n in ns], "input")
         self.slave.check([n for ns in outputs.values() for n in ns])
+        self._clock = self.DeclareVectorInputPort("clock", 2) if clock else None
+        self._last: tuple[float, float | None] = (0.0, None)  # counter, t [s]
         self._inputs = [
             (self.DeclareVectorInputPort(name, len(names)), self.slave.writer(names))
             for name, names in inputs.items()
@@ -78,12 +100,27 @@ class FmuSystem(LeafSystem):
             index = self.DeclareDiscreteState(BasicVector(read()))
             self.DeclareStateOutputPort(name, index)
             self._outputs.append((index, read))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.step, start_time, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.step, self.offset, self._update)
+
+    def _communication(self, context) -> tuple[float, float] | None:
+        """This update's (t, h), or None where a clocked FMU has no new sample."""
+        if self._clock is None:
+            n = round((context.get_time() - self.offset) / self.step)
+            return self.start_time + n * self.step, self.step
+        counter, t = self._clock.Eval(context)
+        if counter == self._last[0]:
+            return None
+        h = 0.0 if self._last[1] is None else t - self._last[1]
+        self._last = (counter, t)
+        return t, h
 
     def _update(self, context, state) -> None:
+        communication = self._communication(context)
+        if communication is None:
+            return
         for port, write in self._inputs:
             write(port.Eval(context))
-        self.slave.step(context.get_time(), self.step)
+        self.slave.step(*communication)
         for index, read in self._outputs:
             state.get_mutable_vector(index).SetFromVector(read())
 
@@ -102,8 +139,11 @@ class EstimatorSystem(FmuSystem):
     Args:
         arm: The arm (default: the paper's).
         calibration, **options: As for :func:`~cosim.fmu.export_fmu`.
-        period: The servo read period [s] (the update period).
+        period: The servo read period [s] (the update period; clocked:
+            the polling period).
         fmi_version: 2 or 3.
+        start_time, offset, clock: As :class:`FmuSystem` (clocked: one
+            estimator update per new read on the ``clock`` port).
     """
 
     def __init__(
@@ -114,6 +154,8 @@ class EstimatorSystem(FmuSystem):
         period: float = 0.02,
         fmi_version: int = 2,
         start_time: float = 0.0,
+        offset: float = 0.0,
+        clock: bool = False,
         **options,
     ) -> None:
         from .fmu.estimator_fmu import export_fmu
@@ -143,7 +185,15 @@ class EstimatorSystem(FmuSystem):
             "mount_wrench": _names("mount_wrench", 6),
             "total": ["total_mass", *_names("total_com", 3)],
         }
-        super().__init__(path, inputs, outputs, period, start_time=start_time)
+        super().__init__(
+            path,
+            inputs,
+            outputs,
+            period,
+            start_time=start_time,
+            offset=offset,
+            clock=clock,
+        )
 
     def close(self) -> None:
         """Free the FMU and its folder."""

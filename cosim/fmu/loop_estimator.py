@@ -40,7 +40,26 @@ from .fmu_slave import FmuSlave
 FIELDS = ("mass", "mass_std", "com", "com_std", "valid", "settled")
 
 
-class _Kept:
+def sample_inputs(reads) -> tuple[float, np.ndarray]:
+    """The last sample of ``reads`` (a Recording) as the estimator FMU takes
+    it: its time [s] and its inputs in :func:`~cosim.fmu.estimator_fmu.input_names`
+    order (q, tau, v, a, base; v and a zero where ``reads`` has none)."""
+    k = len(reads) - 1
+    v, a = reads.velocity(k), reads.acceleration(k)
+    zero = np.zeros(reads.nq)
+    inputs = np.concatenate(
+        [
+            reads.q[k],
+            reads.tau[k],
+            zero if v is None else v,
+            zero if a is None else a,
+            reads.base_vectors()[k],
+        ]
+    )
+    return float(reads.t[k]), inputs
+
+
+class Kept:
     """Per-read rows, and the payloads to feed forward (module doc).
 
     Args:
@@ -74,7 +93,7 @@ class _Kept:
         return {k: np.array(v, dtype=float) for k, v in self.rows.items()}
 
 
-class PythonLoopEstimator(_Kept):
+class PythonLoopEstimator(Kept):
     """:class:`~estimator.OnlineEstimator` in the loop.
 
     Args:
@@ -97,7 +116,7 @@ class PythonLoopEstimator(_Kept):
         """Nothing to free."""
 
 
-class FmuLoopEstimator(_Kept):
+class FmuLoopEstimator(Kept):
     """The exported estimator FMU in the loop (exported into a temporary
     folder at construction, FMI ``fmi_version``).
 
@@ -132,21 +151,8 @@ class FmuLoopEstimator(_Kept):
 
     def update(self, reads) -> None:
         """The last sample of ``reads`` (a Recording) as one doStep at its time."""
-        k = len(reads) - 1
-        t = float(reads.t[k])
-        v, a = reads.velocity(k), reads.acceleration(k)
-        zero = np.zeros(reads.nq)
-        self.write(
-            np.concatenate(
-                [
-                    reads.q[k],
-                    reads.tau[k],
-                    zero if v is None else v,
-                    zero if a is None else a,
-                    reads.base_vectors()[k],
-                ]
-            )
-        )
+        t, inputs = sample_inputs(reads)
+        self.write(inputs)
         h = 0.0 if self._last_t is None else t - self._last_t
         self.slave.step(t, h)
         self._last_t = t
