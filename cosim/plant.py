@@ -95,6 +95,17 @@ def base_state(
     )
 
 
+def _block(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice if its entries run on by one, else itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
+def _is_slice(index) -> bool:
+    return isinstance(index, slice)
+
+
 class ArmPlant:
     """Drake's dynamics of an :class:`ArmModel` with a prescribed base.
 
@@ -119,24 +130,42 @@ class ArmPlant:
         self.plant = plant
         self.context = plant.CreateDefaultContext()
         self.root = plant.GetBodyByName(arm.chain.mount_frame)
+        # the mount's own link belongs to the UAV (ArmModel.mount_wrench
+        # leaves it out); its inertia enters only the mount's rows, which
+        # the arm's motion never reads, so drop it there for mount_wrench
+        self.root.SetSpatialInertiaInBodyFrame(
+            self.context, SpatialInertia(0.0, np.zeros(3), UnitInertia(0, 0, 0))
+        )
         joints = [plant.GetJointByName(name) for name in arm.joint_names]
         self.q_index = np.array([j.position_start() for j in joints])
         self.v_index = np.array([j.velocity_start() for j in joints])
         start = self.root.floating_velocities_start_in_v()
         self.base_index = np.arange(start, start + 6)
         self.rotor = np.diag(arm.armature)
-        self._aa = np.ix_(self.v_index, self.v_index)
-        self._ab = np.ix_(self.v_index, self.base_index)
+        # the joints' and the mount's blocks of Drake's matrices: slices
+        # where the indices run on (a chain's do), cheaper than fancy indexing
+        self._a, self._b = _block(self.v_index), _block(self.base_index)
+        a, b = self._a, self._b
+        self._aa = (a, a) if _is_slice(a) else np.ix_(self.v_index, self.v_index)
+        both = _is_slice(a) and _is_slice(b)
+        self._ab = (a, b) if both else np.ix_(self.v_index, self.base_index)
         self._q_root = self.root.floating_positions_start()
         self._x = plant.GetPositionsAndVelocities(self.context).copy()
         self._nq = plant.num_positions()
+        # where the joints sit in Drake's state vector, worked out once
+        self._q_at = _block(self.q_index)
+        self._v_at = _block(self._nq + self.v_index)
         self.set_payload(0.0)
 
     def set_payload(self, mass: float, com=(0.0, 0.0, 0.0)) -> None:
-        """Payload mass [kg] and centre of mass in the tool frame [m]."""
-        self.payload.SetMass(self.context, float(mass))
-        self.payload.SetCenterOfMassInBodyFrame(
-            self.context, np.asarray(com, dtype=float)
+        """A point payload: mass [kg] at ``com`` [m, tool frame]."""
+        # Drake keeps the unit inertia about the body's origin, so a point
+        # mass off the origin needs its parallel-axis term there (setting
+        # only the centre of mass left it a body with no inertia about the
+        # tool origin: the wrong dynamics for an offset payload)
+        com = np.asarray(com, dtype=float)
+        self.payload.SetSpatialInertiaInBodyFrame(
+            self.context, SpatialInertia(float(mass), com, UnitInertia.PointMass(com))
         )
 
     def _set_state(self, q, v, base: BaseState) -> None:
@@ -150,8 +179,8 @@ class ArmPlant:
         vr = self._nq + self.base_index[0]
         x[vr : vr + 3] = base.angular_velocity
         x[vr + 3 : vr + 6] = base.velocity
-        x[self.q_index] = q
-        x[self._nq + self.v_index] = v
+        x[self._q_at] = q
+        x[self._v_at] = v
         self.plant.SetPositionsAndVelocities(self.context, x)
 
     def dynamics(self, q, v, base: BaseState) -> tuple[np.ndarray, np.ndarray]:
@@ -164,7 +193,32 @@ class ArmPlant:
         mass = plant.CalcMassMatrix(ctx)
         rhs = plant.CalcGravityGeneralizedForces(ctx) - plant.CalcBiasTerm(ctx)
         base_accel = np.concatenate([base.angular_acceleration, base.acceleration])
-        a = self.v_index
         m_aa = mass[self._aa] + self.rotor
-        f = rhs[a] - mass[self._ab] @ base_accel
+        f = rhs[self._a] - mass[self._ab] @ base_accel
+        self._last = (mass, rhs, base.attitude.rotation)
         return m_aa, f
+
+    def mount_wrench(self, vdot, base_acceleration) -> np.ndarray:
+        """The wrench arm and payload put on the UAV at the last
+        :meth:`dynamics` call's state, as :meth:`dynamics.ArmModel.mount_wrench`
+        gives it: (6,) force [N] then torque [N·m] about the mount origin, in
+        the mount frame.
+
+        From the rows of that call's mass matrix and bias that belong to the
+        floating mount: the generalised force the mount must supply is
+        ``M_bb a_b + M_ba q̈ − f_b`` (Drake's: torque about the mount origin
+        then force, world frame), and the UAV feels its opposite.
+
+        Args:
+            vdot: Joint accelerations (nq,) [rad/s²].
+            base_acceleration: The mount's angular then linear acceleration
+                (6,), world frame [rad/s², m/s²], gravity excluded.
+        """
+        mass, rhs, rotation = self._last
+        accel = np.zeros(len(rhs))
+        accel[self._b] = base_acceleration
+        accel[self._a] = vdot
+        b = self._b
+        supplied = mass[b] @ accel - rhs[b]
+        # the opposite, force first, each turned into the mount frame
+        return (supplied[[3, 4, 5, 0, 1, 2]].reshape(2, 3) @ -rotation).ravel()

@@ -18,6 +18,7 @@ reading is therefore ``−duty/1024 · stall``: calibration direction −1.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -221,39 +222,49 @@ def paper_servos() -> tuple[ServoModel, ServoModel]:
 class ServoController:
     """The position controllers of all joints, stepped at the simulation rate.
 
-    Vectorised over the joints: it runs at every simulation step.
+    Per joint in plain floats: it runs at every simulation step, for a
+    handful of joints, where numpy's per-call overhead would dominate.
     """
 
     def __init__(self, servos: tuple[ServoModel, ...]) -> None:
-        col = lambda attr: np.array([getattr(s, attr) for s in servos], dtype=float)  # noqa: E731
-        self.pid = np.array([s.controller == "pid" for s in servos])
-        self.kp = col("p_gain") / 8  # [duty/tick], e-manual MX-28 conversion
-        self.ki = col("i_gain") * 1000 / 2048  # [duty/(tick·s)]
-        self.kd = col("d_gain") * 4 / 1000  # [duty·s/tick]
-        self.margin = col("compliance_margin")
-        self.ramp = DUTY_MAX / col("compliance_slope")  # [duty/tick]
-        self.punch = col("punch")
-        self.limit = col("torque_limit")
+        col = lambda attr: [float(getattr(s, attr)) for s in servos]  # noqa: E731
+        self._joints = list(
+            zip(
+                [s.controller == "pid" for s in servos],
+                [g / 8 for g in col("p_gain")],  # [duty/tick], e-manual MX-28
+                [g * 1000 / 2048 for g in col("i_gain")],  # [duty/(tick·s)]
+                [g * 4 / 1000 for g in col("d_gain")],  # [duty·s/tick]
+                col("compliance_margin"),
+                [DUTY_MAX / x for x in col("compliance_slope")],  # [duty/tick]
+                col("punch"),
+                col("torque_limit"),
+                strict=True,
+            )
+        )
         self.torque_per_duty = np.array([s.torque_per_duty for s in servos])
-        self.back_emf = DUTY_MAX / col("no_load_speed")  # [duty·s/rad]
-        self.integral = np.zeros(len(servos))
-        self.last_error = np.zeros(len(servos))
+        self.back_emf = DUTY_MAX / np.array(col("no_load_speed"))  # [duty·s/rad]
+        self.integral = [0.0] * len(servos)
+        self.last_error = [0.0] * len(servos)
 
     def duty(
         self, goal_ticks: np.ndarray, present_ticks: np.ndarray, dt: float
     ) -> np.ndarray:
         """Signed duty of each servo [register units] for this control step."""
-        error = goal_ticks - present_ticks  # [ticks]
-        self.integral += error * dt
-        pid = self.kp * error + self.ki * self.integral
-        pid += self.kd * (error - self.last_error) / dt
-        self.last_error = error
-        outside = np.abs(error) > self.margin
-        compliance = np.sign(error) * (
-            self.punch + (np.abs(error) - self.margin) * self.ramp
-        )
-        u = np.where(self.pid, pid, np.where(outside, compliance, 0.0))
-        return np.clip(np.round(u), -self.limit, self.limit)
+        out = []
+        goals, present = np.asarray(goal_ticks).tolist(), present_ticks.tolist()
+        for j, (pid, kp, ki, kd, margin, ramp, punch, limit) in enumerate(self._joints):
+            error = goals[j] - present[j]  # [ticks]
+            self.integral[j] += error * dt
+            if pid:
+                u = kp * error + ki * self.integral[j]
+                u += kd * (error - self.last_error[j]) / dt
+            elif abs(error) > margin:  # compliance: a ramp past a dead band
+                u = math.copysign(punch + (abs(error) - margin) * ramp, error)
+            else:
+                u = 0.0
+            self.last_error[j] = error
+            out.append(min(max(float(round(u)), -limit), limit))
+        return np.array(out)
 
     def motor_torque(self, duty: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """Torque at the output shaft before gear friction [N·m].

@@ -232,6 +232,8 @@ class ArmSimulation:
         self.coulomb = np.array([s.coulomb for s in servos])
         self.stiction = np.array([s.stiction for s in servos])
         self.viscous = np.array([s.viscous for s in servos])
+        # friction_step takes lists as they are (it works in plain floats)
+        self._coulomb, self._stiction = self.coulomb.tolist(), self.stiction.tolist()
         self.deg_per_tick = np.array([s.deg_per_tick for s in specs])
         self.centre = np.array([s.centre_tick for s in specs])
         self.goals = [
@@ -249,6 +251,7 @@ class ArmSimulation:
         self.starts = scenario.starts
         self.ends = list(self.starts[1:])
         self.latency = np.array([s.latency for s in servos])  # each servo's own [s]
+        self._latency = self.latency.tolist()
         # the last steps (_Step), for the readings' jitter and latency
         self.history: deque = deque(
             maxlen=int(np.ceil((self.latency.max() + jitter.max()) / step)) + 2
@@ -265,6 +268,7 @@ class ArmSimulation:
             [seed, 1]
         ).uniform(size=(n_reads, arm.nq))
         self.due_at = self.sampled.max(axis=1)  # every servo has answered
+        self._due = self.due_at.tolist()
         self.rows: dict[str, list] = {
             key: [] for key in (*_REGISTERS, *_TRUTH, "base", "stage")
         }
@@ -273,23 +277,18 @@ class ArmSimulation:
         self.v = np.zeros(arm.nq)
         self._stage_index = -1
         self.next_read = 0
-        self._i = 0
         self.n_steps = int(np.ceil((scenario.duration + scenario.settle) / step))
+        self._i = 0
+        self._next_step()
 
-    @property
-    def done(self) -> bool:
-        """Every step has run."""
-        return self._i > self.n_steps
-
-    @property
-    def t(self) -> float:
-        """Time of the next step's start [s] (the settling runs before 0)."""
-        return -self.scenario.settle + self._i * self.step
-
-    @property
-    def stage(self) -> int:
-        """Index of the stage running at :attr:`t` (the first before 0)."""
-        return bisect.bisect_right(self.ends, self.t)
+    def _next_step(self) -> None:
+        # plain attributes, not properties: read several times every step
+        #: Every step has run.
+        self.done = self._i > self.n_steps
+        #: Time of the next step's start [s] (the settling runs before 0).
+        self.t = -self.scenario.settle + self._i * self.step
+        #: Index of the stage running at :attr:`t` (the first before 0).
+        self.stage = bisect.bisect_right(self.ends, self.t)
 
     def scenario_base(self) -> BaseState:
         """The scenario's own motion of the mount for the next step."""
@@ -319,8 +318,9 @@ class ArmSimulation:
         duty = self.controller.duty(self.goals[k], ticks, step)
         motor = self.controller.motor_torque(duty, v)
         mass, rhs = self.plant.dynamics(q, v, base)
+        viscous = self.viscous * v
         friction, v_next, held = friction_step(
-            mass, rhs + motor - self.viscous * v, v, step, self.coulomb, self.stiction
+            mass, rhs + motor - viscous, v, step, self._coulomb, self._stiction
         )
         self.history.append(
             _Step(
@@ -328,37 +328,39 @@ class ArmSimulation:
                 ticks,
                 duty,
                 v_next,
-                motor + friction - self.viscous * v,
+                motor + friction - viscous,
                 q,
                 held,
                 base,
             )
         )
-        while (
-            self.next_read < self.n_reads and t + 1e-12 >= self.due_at[self.next_read]
-        ):
+        while self.next_read < self.n_reads and t + 1e-12 >= self._due[self.next_read]:
             self._read(self.next_read)
             self.next_read += 1
         self.q = q + step * v_next
         self.v = v_next
         self._i += 1
+        self._next_step()
         return q, v, (v_next - v) / step
 
     def _read(self, n: int) -> None:
         """Read ``n`` from the steps kept: per joint the newest step at its
         sampling time, its registers less its latency, the truth without."""
         history, rows, nq = self.history, self.rows, self.arm.nq
-        times = np.array([entry.t for entry in history])
-        now = self.sampled[n]
-        for lag, names in ((self.latency, _REGISTERS), (np.zeros(nq), _TRUTH)):
-            due = (times[:, None] <= (now - lag)[None, :] + 1e-12).sum(axis=0)
-            pick = np.maximum(due - 1, 0)
+        times = [entry.t for entry in history]  # ascending
+        now = self.sampled[n].tolist()
+        for lag, names in ((self._latency, _REGISTERS), ([0.0] * nq, _TRUTH)):
+            # per joint the last step at or before its sampling time
+            pick = [
+                max(bisect.bisect_right(times, now[j] - lag[j] + 1e-12) - 1, 0)
+                for j in range(nq)
+            ]
             for name in names:
                 rows[name].append(
                     np.array([getattr(history[p], name)[j] for j, p in enumerate(pick)])
                 )
         # the UAV's motion at the read's time stamp (its IMU is not the bus)
-        at = int((times <= self.read_times[n] + 1e-12).sum()) - 1
+        at = bisect.bisect_right(times, self.read_times[n] + 1e-12) - 1
         rows["base"].append(history[max(at, 0)].base.motion_vector())
         rows["stage"].append(bisect.bisect_right(self.ends, self.read_times[n]))
         if self.on_read is not None:

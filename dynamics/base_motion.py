@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -34,9 +35,14 @@ LINEAR_ACCELERATION = slice(10, 13)
 BASE_SIZE = LINEAR_ACCELERATION.stop
 
 
+def _norm(quat: np.ndarray) -> float:
+    # numpy's norm of a real vector, bit for bit, without its overhead
+    return math.sqrt(float(quat @ quat))
+
+
 def _normalised_quaternion(name: str, value: object) -> np.ndarray:
     quat = as_vector(name, value, 4)
-    norm = float(np.linalg.norm(quat))
+    norm = _norm(quat)
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise InvalidInput(
             name,
@@ -62,7 +68,8 @@ def rotation_rows(x, y, z, w) -> list[list]:
 
 def quaternion_xyzw_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion given as ``(x, y, z, w)``."""
-    return np.array(rotation_rows(*quat_xyzw))
+    # plain floats: the same IEEE arithmetic as numpy scalars, far cheaper
+    return np.array(rotation_rows(*np.asarray(quat_xyzw, dtype=float).tolist()))
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,13 +112,15 @@ class BaseMotion:
 
     def _fill(self, quat, omega, alpha, accel, rotation) -> None:
         """Set every field from checked values (``rotation``: ``quat``'s)."""
-        set_ = object.__setattr__
-        set_(self, "orientation_xyzw", frozen(quat))
-        set_(self, "angular_velocity", frozen(omega))
-        set_(self, "angular_acceleration", frozen(alpha))
-        set_(self, "linear_acceleration", frozen(accel))
-        set_(self, "rotation", frozen(rotation))
-        set_(self, "linear_acceleration_mount", frozen(rotation.T @ accel))
+        fields = self.__dict__  # frozen dataclass: fill it directly, once
+        fields["orientation_xyzw"] = quat
+        fields["angular_velocity"] = omega
+        fields["angular_acceleration"] = alpha
+        fields["linear_acceleration"] = accel
+        fields["rotation"] = rotation
+        fields["linear_acceleration_mount"] = rotation.T @ accel
+        for value in fields.values():  # shared read-only (frozen's flag)
+            value.flags.writeable = False
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, BaseMotion):
@@ -190,14 +199,20 @@ class BaseMotion:
 
     @classmethod
     def from_vector(cls, values: object) -> BaseMotion:
-        """Inverse of :meth:`as_vector`."""
-        vec = as_vector("base", values, BASE_SIZE)
-        return cls(
-            vec[ORIENTATION],
+        """Inverse of :meth:`as_vector` (checked as the constructor checks)."""
+        # the constructor's steps on one checked copy: this runs per sample
+        # where motions stream in (a co-simulation's coupling step)
+        vec = as_vector("base", values, BASE_SIZE).copy()
+        quat = _normalised_quaternion("base.orientation_xyzw", vec[ORIENTATION])
+        motion = object.__new__(cls)
+        motion._fill(
+            quat,
             vec[ANGULAR_VELOCITY],
             vec[ANGULAR_ACCELERATION],
             vec[LINEAR_ACCELERATION],
+            quaternion_xyzw_to_matrix(quat),
         )
+        return motion
 
     @classmethod
     def from_rows(cls, rows: object) -> Iterator[BaseMotion]:
@@ -223,7 +238,7 @@ class BaseMotion:
             raise InvalidInput("base", rows, "holds NaN or inf")
         quats = arr[:, ORIENTATION]
         # each row's norm as _normalised_quaternion takes it (bit for bit)
-        norms = np.array([np.linalg.norm(quat) for quat in quats])
+        norms = np.array([_norm(quat) for quat in quats])
         bad = np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE)
         if bad.size:
             k = int(bad[0])
@@ -248,6 +263,19 @@ class BaseMotion:
                 rotations[k],
             )
             yield motion
+
+    def with_accelerations(
+        self, angular_acceleration: object, linear_acceleration: object
+    ) -> BaseMotion:
+        """The same attitude and rate with other accelerations: α [rad/s²]
+        (mount frame) and a [m/s²] (world frame, gravity excluded)."""
+        alpha = as_vector("base.angular_acceleration", angular_acceleration, 3)
+        accel = as_vector("base.linear_acceleration", linear_acceleration, 3)
+        motion = object.__new__(type(self))
+        motion._fill(
+            self.orientation_xyzw, self.angular_velocity, alpha, accel, self.rotation
+        )
+        return motion
 
     @property
     def gravity_in_mount(self) -> np.ndarray:

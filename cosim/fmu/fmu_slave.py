@@ -170,6 +170,7 @@ class FmuSlave:
         }
         self._slave = None
         self.messages: list[tuple[int, str, str]] = []
+        self._do_step = None  # fmi2DoStep, bound at the first step
         self._key = next(_KEYS)
         self._dir = extract(self.path)
         self.time = float(start_time)
@@ -343,11 +344,12 @@ class FmuSlave:
             *sizes[1:],
         )
         function = proto((f"fmi{self.fmi_version}{kind}", self._slave.dll))
-        # the arrays' ctypes views keep the arrays alive as long as the call
-        args = [self._slave.component, refs_array.ctypes, len(refs), values.ctypes]
-        args += [len(refs)] * (len(sizes) - 1)
+        # raw addresses, converted once (a ctypes view converts at every
+        # call); the closure keeps both arrays alive
+        args = [self._slave.component, refs_array.ctypes.data, len(refs)]
+        args += [values.ctypes.data] + [len(refs)] * (len(sizes) - 1)
 
-        def call() -> None:
+        def call(_keep=(refs_array, values)) -> None:
             status = function(*args)
             if status > 1:
                 said = f": {self.messages[-1][2]}" if self.messages else ""
@@ -406,10 +408,23 @@ class FmuSlave:
         """
         s = self._slave
         if self.fmi_version == 2:
-            # the raw call: fmpy's doStep drops the status (a Warning)
-            status = self._call(
-                f"doStep({t}, {h})", s.fmi2DoStep, s.component, t, h, True
-            )
+            # the raw call, bound once: fmpy's doStep drops the status (a
+            # Warning), and its wrapper costs more than the step of a small FMU
+            if self._do_step is None:
+                proto = ctypes.CFUNCTYPE(
+                    ctypes.c_int,
+                    ctypes.c_void_p,
+                    ctypes.c_double,
+                    ctypes.c_double,
+                    ctypes.c_int,
+                )
+                self._do_step = proto(("fmi2DoStep", s.dll))
+            status = self._do_step(s.component, t, h, 1)
+            if status > 1:
+                said = f": {self.messages[-1][2]}" if self.messages else ""
+                raise FmuError(
+                    f"{self.path}: doStep({t}, {h}) failed with status {status}{said}"
+                )
         else:
             from fmpy.fmi3 import fmi3Boolean, fmi3Float64
 

@@ -120,27 +120,36 @@ class UavLink:
     Args:
         scenario: The scenario (its stages' payloads).
         coupling: The :class:`UavCoupling`.
-        arm: The arm.
+        run: The arm's :class:`~cosim.simulation.ArmSimulation` (its plant
+            gives the wrench at each step's state).
         estimator: What :meth:`payload` is asked of for the feed-forward (a
             loop estimator, :mod:`cosim.fmu.loop_estimator`), or ``None``.
         fed: One of :data:`FEED_FORWARDS`.
     """
 
     def __init__(
-        self, scenario: Scenario, coupling: UavCoupling, arm, estimator, fed
+        self,
+        scenario: Scenario,
+        coupling: UavCoupling,
+        run: ArmSimulation,
+        estimator,
+        fed: str,
     ) -> None:
-        self.scenario, self.coupling, self.arm = scenario, coupling, arm
+        arm = run.arm
+        self.scenario, self.coupling, self.plant = scenario, coupling, run.plant
         self.estimator, self.fed = estimator, fed
         self.mass_properties = arm.casadi_twin().mass_properties
         self._hanging_at: tuple | None = None  # (told payload, q [rad])
         self.every = coupling.steps_per_coupling
         self.motion_of = MountMotion(coupling)
+        self._arm_keys = tuple(k for k in ARM_INPUTS if k in coupling.inputs)
         arm_names = [n for k in ARM_INPUTS for n in coupling.inputs.get(k, ())]
         self.others = (*coupling.constants, *coupling.tables)
         self.input_names = (*arm_names, *self.others)
         self.payloads = [
             Payload(s.payload_mass, s.payload_com) for s in scenario.stages
         ]
+        self.nq = arm.nq
         self.count = 0
         tau = coupling.inertia_filter
         self.alpha = 1.0 if tau == 0 else -np.expm1(-coupling.step / tau)
@@ -168,7 +177,7 @@ class UavLink:
         """The arm has stepped from ``t`` (:meth:`ArmSimulation.advance`'s
         returns): the UAV's inputs if that ends a coupling step, else None."""
         if self.count % self.every == 0:
-            self.t_start, self.v_start = t, np.array(v, dtype=float)
+            self.t_start, self.v_start = t, v  # advance hands a new array
         self.count += 1
         if self.count % self.every:
             return None  # the arm is still inside this coupling step
@@ -178,11 +187,15 @@ class UavLink:
         # exactly (v_end − v_start)/h. One 2 ms step's acceleration held
         # over h would hand the UAV h/(2 ms) times that step's impulse of
         # the servos' dither.
-        h = self.coupling.step
-        v_end = np.asarray(v) + np.asarray(vdot) * STEP
-        mean_vdot = (v_end - self.v_start) / h
+        if self.every == 1:  # the step's own acceleration is that mean
+            mean_vdot = vdot
+        else:
+            v_end = np.asarray(v) + np.asarray(vdot) * STEP
+            mean_vdot = (v_end - self.v_start) / self.coupling.step
         payload = self.payloads[stage]
-        wrench = self.arm.mount_wrench(q, v, mean_vdot, self._inertial(base), payload)
+        # the plant's wrench at the step's state: ArmModel.mount_wrench's to
+        # 1e-15 (tests/test_plant.py), from what the step computed anyway
+        wrench = self.plant.mount_wrench(mean_vdot, self._inertial(base))
         self.rows["wrench"].append(wrench)
         values = self._arm_inputs(q, wrench, payload)
         if self.others:
@@ -190,46 +203,42 @@ class UavLink:
             values = np.r_[values, [table[n] for n in self.others]]
         return values
 
-    def _inertial(self, base) -> BaseMotion:
-        """The UAV's motion for the wrench: its accelerations filtered."""
+    def _inertial(self, base) -> np.ndarray:
+        """The UAV's accelerations for the wrench, filtered (module doc): α
+        and a (6,), world frame [rad/s², m/s²] (α filtered in the mount's)."""
         motion = base.attitude  # the BaseMotion behind the state
-        a = np.r_[motion.angular_acceleration, motion.linear_acceleration]
+        a = base.motion_vector()[7:]  # α (mount frame), a (world)
         if self.filtered is None:
             self.filtered = a
-        self.filtered = self.filtered + self.alpha * (a - self.filtered)
-        row = np.r_[motion.orientation_xyzw, motion.angular_velocity, self.filtered]
-        return next(BaseMotion.from_rows(row[None, :]))  # cheaper than one-by-one
+        f = self.filtered = self.filtered + self.alpha * (a - self.filtered)
+        return np.concatenate([motion.rotation @ f[:3], f[3:]])
 
     def _arm_inputs(self, q, wrench, payload) -> np.ndarray:
         """The FMU's arm inputs, in :data:`ARM_INPUTS` order: the wrench, and
         the mass and centre of mass (mount frame) hanging at the mount as
         the feed-forward knows them: the arm plus the payload it is told of."""
-        inputs = self.coupling.inputs
+        keys = self._arm_keys
+        if keys == ("wrench",):
+            return wrench
         values = {"wrench": wrench}
-        if "payload_mass" in inputs or "payload_com" in inputs:
+        if len(keys) > ("wrench" in keys):
             if self.fed in ("estimate", "valid"):
                 told = self.estimator.payload(self.fed)
             else:
                 told = payload if self.fed == "true" else None
             values["payload_mass"], values["payload_com"] = self._hanging(q, told)
-        return np.concatenate(
-            [np.ravel(values[k]) for k in ARM_INPUTS if k in inputs] or [np.zeros(0)]
-        )
+        return np.concatenate([values[k] for k in keys] or [np.zeros(0)])
 
-    def _hanging(self, q, told) -> tuple[list[float], np.ndarray]:
+    def _hanging(self, q, told) -> tuple[np.ndarray, np.ndarray]:
         """Mass [kg] and CoM [m, mount frame] of arm plus ``told`` payload:
         :meth:`ArmModel.composite_inertia`'s, through the twin, and again
         only when the told payload changes or a joint has moved past
         :data:`HANGING_TRAVEL` (a held arm barely moves from step to step)."""
         last = self._hanging_at
-        if (
-            last is None
-            or last[0] is not told
-            or np.abs(q - last[1]).max() > HANGING_TRAVEL
-        ):
+        if last is None or last[0] is not told or _moved(q, last[1]):
             pi = np.zeros(10) if told is None else told.dynamic_parameters()
             mass, com = self.mass_properties(q, pi)
-            self._hanging_value = ([float(mass)], np.asarray(com).ravel())
+            self._hanging_value = (np.array([float(mass)]), np.asarray(com).ravel())
             self._hanging_at = (told, np.array(q, dtype=float))
         return self._hanging_value
 
@@ -237,6 +246,11 @@ class UavLink:
         """:attr:`CosimResult.uav`: the coupling steps that ran to their end."""
         n = len(self.rows["wrench"])  # the last read may have no step after it
         return {k: np.array(v[:n]) for k, v in self.rows.items()}
+
+
+def _moved(q: np.ndarray, q0: np.ndarray) -> bool:
+    """A joint has moved past :data:`HANGING_TRAVEL` from ``q0``."""
+    return any(abs(d) > HANGING_TRAVEL for d in (q - q0).tolist())
 
 
 def _check_names(slave: FmuSlave, coupling: UavCoupling) -> None:
@@ -307,13 +321,13 @@ def run_cosimulation(
     try:
         with FmuSlave(uav.fmu, "uav", dict(uav.parameters), start_time=start) as slave:
             _check_names(slave, uav)
-            link = UavLink(scenario, uav, arm, loop, feed_forward)
+            on_read = None if loop is None else loop.update
+            run = ArmSimulation(scenario, arm, servo, seed, STEP, on_read=on_read)
+            link = UavLink(scenario, uav, run, loop, feed_forward)
             # the names every step reads and writes, bound once (each call
             # then costs about 1 µs instead of fmpy's 9)
             read = slave.reader(uav.output_names)
             write = slave.writer(link.input_names) if link.input_names else None
-            on_read = None if loop is None else loop.update
-            run = ArmSimulation(scenario, arm, servo, seed, STEP, on_read=on_read)
             while not run.done:
                 t, k = run.t, run.stage
                 if link.at_coupling:

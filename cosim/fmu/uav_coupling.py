@@ -342,6 +342,12 @@ class MountMotion:
         self.motion = coupling.motion
         self.h = coupling.step
         self._history: dict[str, deque] = {}
+        # where each mapped key's values sit in the outputs, worked out once
+        self._slices, k = {}, 0
+        for key, size in MOTION_SIZES.items():
+            if key in self.motion:
+                self._slices[key] = slice(k, k + size)
+                k += size
 
     def _diff(self, key: str, value: np.ndarray, weights: np.ndarray) -> np.ndarray:
         past = self._history.setdefault(key, deque(maxlen=4))
@@ -353,11 +359,8 @@ class MountMotion:
 
     def update(self, outputs: np.ndarray) -> MountSample:
         """The mount's motion from one step's outputs (module doc's methods)."""
-        values, k = {}, 0
-        for key, size in MOTION_SIZES.items():
-            if key in self.motion:
-                values[key] = np.asarray(outputs[k : k + size], dtype=float)
-                k += size
+        outputs = np.asarray(outputs, dtype=float)
+        values = {key: outputs[part] for key, part in self._slices.items()}
         zero = np.zeros(3)
         position = values.get("position", zero)
         if "velocity" in values:
@@ -400,4 +403,4 @@ class MountMotion:
         else:
             domega = zero
         base = np.concatenate([quat, omega, domega, acc])
-        return MountSample(position.copy(), np.asarray(velocity).copy(), base)
+        return MountSample(position.copy(), np.array(velocity), base)
