@@ -176,7 +176,7 @@ def _arm_robot(spec: ArmSpec) -> yourdfpy.Robot:
         start=1,
     ):
         limit = yourdfpy.Limit(
-            effort=float(SERVOS[servo].stall_torque(12.0)),
+            effort=float(SERVOS[servo].stall_torque(SERVOS[servo].rated_voltage)),
             velocity=float(SERVOS[servo].no_load_speed),
             lower=float(limits[0]),
             upper=float(limits[1]),

@@ -10,11 +10,11 @@ import numpy as np
 
 from dynamics import ArmModel, InvalidInput, Payload
 from dynamics.servo import (
-    SERVOS,
     ServoCalibration,
     ServoSpec,
     load_calibration,
     save_calibration,
+    servo_spec,
 )
 
 from .exceptions import NotEnoughData
@@ -90,13 +90,9 @@ def _back_emf(arm: ArmModel, servos) -> np.ndarray:
         raise InvalidInput("servos", servos, f"needs one per joint ({arm.nq})")
     specs = []
     for servo in servos:
-        if isinstance(servo, str):
-            if servo not in SERVOS:
-                raise InvalidInput("servos", servo, f"not one of {', '.join(SERVOS)}")
-            servo = SERVOS[servo]
-        if not isinstance(servo, ServoSpec):
+        if not isinstance(servo, str | ServoSpec):
             raise InvalidInput("servos", servo, "needs ServoSpec or servo names")
-        specs.append(servo)
+        specs.append(servo_spec(servo))  # names in any case; unknown: listed
     return np.array([spec.back_emf for spec in specs])
 
 
@@ -173,8 +169,8 @@ def calibrate(
             array (point mass at the tool frame), or None to use that
             recording's ``truth`` (``mass`` and optional ``com``).
         servos: The joints' servos, one per joint: :class:`ServoSpec` or a
-            name in ``dynamics.servo.SERVOS`` (e.g. ``"MX-28"``); None: no
-            back-EMF term (``damping`` 0).
+            name (``"MX-28"``, ``"mx-106"``: :func:`dynamics.servo.servo_spec`);
+            None: no back-EMF term (``damping`` 0).
 
     Returns:
         The calibrations with their in-sample and cross-validated errors.

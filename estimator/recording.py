@@ -10,12 +10,12 @@ import numpy as np
 
 from dynamics import BaseMotion
 from dynamics.base_motion import BASE_SIZE, QUATERNION_NORM_TOLERANCE
-from dynamics.servo import LOAD_LIMIT, ServoSpec
+from dynamics.servo import ServoSpec, servo_specs
 
 from .exceptions import BadSample, BadShape
 from .motion import motion_direction
 from .recording_file import load_recording, save_recording
-from .servo_readings import decode_readings
+from .servo_readings import TORQUE_FIELDS, decode_readings
 
 #: Columns of ``Recording.base``: BaseMotion.as_vector() per sample.
 #: BaseMotion.as_vector() of a hovering UAV.
@@ -206,11 +206,14 @@ class Recording:
     def from_raw(
         cls,
         t,
-        servos: Sequence[ServoSpec],
+        servos: Sequence[ServoSpec | str],
         position_ticks,
         load=None,
         *,
         load_register=None,
+        current=None,
+        current_register=None,
+        pwm_register=None,
         speed_register=None,
         voltage=12.0,
         on_bad: str = "raise",
@@ -220,33 +223,54 @@ class Recording:
 
         Args:
             t: Sample times (N,) [s].
-            servos: The servo model of each joint, e.g. ``[MX28, AX18A]``.
+            servos: The servo model of each joint: specs or names
+                (``["MX-28", "AX-18A"]``, :func:`dynamics.servo.servo_spec`).
             position_ticks: Present Position (N, nq) [ticks].
             load: ROS ``MotorState.load`` (N, nq): signed fraction of stall
                 torque, as the ``dynamixel_motor`` driver publishes it.
             load_register: Or the raw Present Load register (N, nq), 0–2047.
-            speed_register: Present Speed (N, nq), 0–2047, if read: gives
-                ``v``, and ``a`` as its backward difference (causal, what an
-                online estimator can do too; 0 at the first sample).
-            voltage: Supply voltage [V] (scalar or (N,)), for the stall torque.
+            current: Or the motor current (N, nq) [A], servo sense.
+            current_register: Or the Present Current register (N, nq).
+            pwm_register: Or the Present PWM register (N, nq): its duty
+                through the DC motor model, which needs the speed
+                (``speed_register`` or ``v``).
+            speed_register: Present Speed (1.0, 0–2047) or Present Velocity
+                (2.0, signed), if read: gives ``v``, and ``a`` as its backward
+                difference (causal, what an online estimator can do too; 0
+                at the first sample).
+            voltage: Supply voltage [V] (scalar or (N,)), for the stall
+                torque and the PWM duty.
             on_bad: ``"raise"``: the first bad sample raises
                 :class:`BadSample` naming its index and field; ``"drop"``:
                 bad samples are left out and listed in ``raw["dropped"]``
                 (index, field, reason) so nothing is silently lost.
             **kwargs: ``v``, ``a``, ``base``, ``truth`` as for the constructor.
 
-        A load at the register's limit (±1023/1024) is kept, and marked in
+        Exactly one torque reading. One at its register's limit (a load of
+        ±1023/1024, the current limit, 100 % duty) is kept, and marked in
         ``saturated``: the torque is at least that, not that.
         """
-        if (load is None) == (load_register is None):
-            raise ValueError("give exactly one of load and load_register")
+        readings = {
+            "load": load,
+            "load_register": load_register,
+            "current": current,
+            "current_register": current_register,
+            "pwm_register": pwm_register,
+        }
+        given = [k for k, v in readings.items() if v is not None]
+        if len(given) != 1:
+            raise ValueError(
+                f"give exactly one torque reading of {', '.join(readings)}"
+                f" (got {', '.join(given) or 'none'})"
+            )
         if on_bad not in ("raise", "drop"):
             raise ValueError(f"on_bad must be 'raise' or 'drop', got {on_bad!r}")
+        servos = servo_specs(servos)
         t = np.asarray(t, dtype=float).reshape(-1)
         n = t.shape[0]
         ticks = np.asarray(position_ticks, dtype=float)
-        loads = np.asarray(load if load is not None else load_register, dtype=float)
-        field_name = "load" if load is not None else "load_register"
+        (field_name,) = given
+        loads = np.asarray(readings[field_name], dtype=float)
         for name, arr in (("position_ticks", ticks), (field_name, loads)):
             if arr.shape != (n, len(servos)):
                 raise BadShape(name, arr.shape, f"({n}, {len(servos)})")
@@ -256,16 +280,20 @@ class Recording:
             speeds = np.asarray(speed_register, dtype=float)
             if speeds.shape != (n, len(servos)):
                 raise BadShape("speed_register", speeds.shape, f"({n}, {len(servos)})")
+        velocity = kwargs.get("v")
+        if velocity is not None:
+            velocity = np.asarray(velocity, dtype=float)
+            if velocity.shape != (n, len(servos)):
+                raise BadShape("v", velocity.shape, f"({n}, {len(servos)})")
         decoded = decode_readings(
-            t, servos, ticks, loads, field_name, volts, speeds, on_bad
+            t, servos, ticks, loads, field_name, volts, speeds, on_bad, velocity
         )
         keep, fraction, dropped = decoded.keep, decoded.fraction, decoded.dropped
         q, tau, speed = decoded.q, decoded.tau, decoded.speed
-        limit = LOAD_LIMIT
         raw = {
             "position_ticks": ticks[keep],
             field_name: loads[keep],
-            "load_fraction": fraction[keep],
+            TORQUE_FIELDS[field_name][2]: fraction[keep],
             "dropped": np.array(sorted(dropped), dtype=object).reshape(-1, 3),
         }
         for key in ("v", "a", "truth"):
@@ -294,7 +322,7 @@ class Recording:
             q=q[keep],
             tau=tau[keep],
             raw=raw,
-            saturated=np.abs(fraction[keep]) >= limit,
+            saturated=decoded.saturated[keep],
             **kwargs,
         )
 

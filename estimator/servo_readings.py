@@ -1,5 +1,10 @@
 """Raw Dynamixel readings to SI, per sample: :func:`decode_readings`.
 
+The torque reading is one of :data:`TORQUE_FIELDS`: ROS ``MotorState.load``
+or the Present Load register (a fraction of stall torque), the motor current
+[A] or the Present Current register, or the Present PWM register (its duty
+through the DC motor model, which needs the speed).
+
 Each register column goes through :mod:`dynamics.servo` at once (sample by
 sample only when it holds a bad value); a value the register cannot hold, a
 NaN, or a time that does not move forward makes its sample bad, either raised
@@ -13,10 +18,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dynamics.exceptions import DynamicsError
-from dynamics.servo import ServoSpec
+from dynamics.exceptions import DynamicsError, InvalidInput
+from dynamics.servo import LOAD_LIMIT, ServoSpec
 
 from .exceptions import BadSample
+
+#: Torque reading field → (the reading it is, its raw → intermediate
+#: conversion's ServoSpec method or None for the identity, the intermediate's
+#: name in ``Recording.raw``).
+TORQUE_FIELDS = {
+    "load": ("load", "ros_load_to_fraction", "load_fraction"),
+    "load_register": ("load", "load_register_to_fraction", "load_fraction"),
+    "current": ("current", None, "current"),
+    "current_register": ("current", "current_register_to_amps", "current"),
+    "pwm_register": ("pwm", "pwm_register_to_duty", "duty"),
+}
 
 
 @dataclass(frozen=True)
@@ -26,8 +42,10 @@ class DecodedReadings:
     Attributes:
         keep: (N,) samples that are good.
         q: Joint angles (N, nq) [rad]. tau: Torques (N, nq) [N·m], servo
-            sense. fraction: Load as a signed fraction of stall torque
-            (N, nq). speed: Joint speeds (N, nq) [rad/s] (0 if not read).
+            sense. fraction: The reading before the torque (N, nq): load as
+            a signed fraction of stall torque, current [A] or duty [-].
+            speed: Joint speeds (N, nq) [rad/s] (0 if not read).
+        saturated: (N, nq) the reading at its register's limit.
         dropped: (index, field, reason) of every bad sample.
     """
 
@@ -37,6 +55,7 @@ class DecodedReadings:
     fraction: np.ndarray
     speed: np.ndarray
     dropped: list
+    saturated: np.ndarray
 
 
 def decode_readings(
@@ -48,15 +67,18 @@ def decode_readings(
     volts: np.ndarray,
     speeds: np.ndarray | None,
     on_bad: str,
+    velocity: np.ndarray | None = None,
 ) -> DecodedReadings:
     """Decode the readings; raise on the first bad sample or drop and list them.
 
     Args:
         t: Times (N,) [s]. servos: One spec per joint. ticks: Present
-            Position (N, nq). loads: ROS load fractions or Present Load
-            registers (N, nq), as ``field_name`` says (``"load"`` or
-            ``"load_register"``). volts: Supply (N,) [V]. speeds: Present
-            Speed registers (N, nq) or None. on_bad: ``"raise"`` or ``"drop"``.
+            Position (N, nq). loads: The torque readings (N, nq), of the
+            :data:`TORQUE_FIELDS` kind ``field_name`` names. volts: Supply
+            (N,) [V]. speeds: Present Speed registers (N, nq) or None (a PWM
+            reading needs them, or ``velocity``). on_bad: ``"raise"`` or
+            ``"drop"``. velocity: Joint speeds (N, nq) [rad/s] given
+            otherwise (for a PWM reading without Present Speed).
     """
     n, nq = ticks.shape
     q, tau, fraction = (np.full((n, nq), np.nan) for _ in range(3))
@@ -84,22 +106,48 @@ def decode_readings(
                 bad[k] = True
         return out
 
+    reading, raw_to, _ = TORQUE_FIELDS[field_name]
+    saturated = np.zeros((n, nq), dtype=bool)
     for j, servo in enumerate(servos):
         q[:, j] = column(servo.ticks_to_rad, f"position_ticks[{j}]", ticks[:, j])
-        to_fraction = (
-            servo.ros_load_to_fraction
-            if field_name == "load"
-            else servo.load_register_to_fraction
-        )
         load_name = f"{field_name}[{j}]"
-        fraction[:, j] = column(to_fraction, load_name, loads[:, j])
+        if reading not in servo.readings:
+            raise BadSample(
+                0,
+                load_name,
+                None,
+                f"the {servo.name} reports {', '.join(servo.readings)}, not {reading}",
+            )
+        if raw_to is None:
+            fraction[:, j] = column(lambda x: _finite_column(x), load_name, loads[:, j])
+        else:
+            fraction[:, j] = column(getattr(servo, raw_to), load_name, loads[:, j])
         if speeds is not None:
             speed[:, j] = column(
                 servo.speed_register_to_rad_s, f"speed_register[{j}]", speeds[:, j]
             )
+        elif velocity is not None:
+            speed[:, j] = velocity[:, j]
         # the supply is per sample too: a bad one drops its sample, named by
-        # the load it scales
-        tau[:, j] = column(servo.fraction_to_torque, load_name, fraction[:, j], volts)
+        # the reading it scales
+        if reading == "load":
+            tau[:, j] = column(
+                servo.fraction_to_torque, load_name, fraction[:, j], volts
+            )
+            saturated[:, j] = np.abs(fraction[:, j]) >= LOAD_LIMIT
+        elif reading == "current":
+            tau[:, j] = column(servo.current_to_torque, load_name, fraction[:, j])
+            limit = servo.current_limit * servo.current_unit
+            saturated[:, j] = np.abs(fraction[:, j]) >= limit * (1 - 1e-12)
+        else:
+            if speeds is None and velocity is None:
+                raise BadSample(
+                    0, load_name, None, "a PWM reading needs the speed (back-EMF)"
+                )
+            tau[:, j] = column(
+                servo.duty_to_torque, load_name, fraction[:, j], speed[:, j], volts
+            )
+            saturated[:, j] = np.abs(fraction[:, j]) >= 1.0
     for k in np.flatnonzero(~np.isfinite(t)):
         dropped.append((int(k), "t", "NaN or inf"))
         bad[k] = True
@@ -117,4 +165,15 @@ def decode_readings(
             dropped.append((int(k), "t", f"not after the previous {last!r} s"))
         else:
             last = t[k]
-    return DecodedReadings(keep, q, tau, fraction, speed, dropped)
+    return DecodedReadings(keep, q, tau, fraction, speed, dropped, saturated)
+
+
+def _finite_column(values: np.ndarray) -> np.ndarray:
+    """Currents given in [A]: finite numbers."""
+    arr = np.asarray(values, dtype=float)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        raise InvalidInput(
+            "current", arr.reshape(-1)[np.flatnonzero(bad)[0]], "must be finite"
+        )
+    return arr

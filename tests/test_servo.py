@@ -16,7 +16,7 @@ BOTH = pytest.mark.parametrize("servo", [MX28, AX18A], ids=lambda s: s.name)
 
 
 def test_servos_table():
-    assert SERVOS == {"MX-28": MX28, "AX-18A": AX18A}
+    assert SERVOS["MX-28"] is MX28 and SERVOS["AX-18A"] is AX18A
     assert (MX28.ticks_max, MX28.centre_tick) == (4095, 2048)
     assert (AX18A.ticks_max, AX18A.centre_tick) == (1023, 512)
 

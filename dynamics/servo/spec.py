@@ -1,17 +1,29 @@
 """Dynamixel servo datasheets and register conversions: :class:`ServoSpec`.
 
-Converts the raw values a Dynamixel MX-28 or AX-18A reports over protocol 1.0
-(Present Position, Present Speed, Present Load) and the ROS
-``dynamixel_msgs/MotorState`` fields into joint angles, speeds and
-uncalibrated torques, and back. Per-joint calibrations, mapping those torques
-onto the URDF joints, are in :mod:`dynamics.servo.calibration`.
+Converts what a Dynamixel reports over protocol 1.0 (Present Position,
+Present Speed, Present Load, and the MX-64/106's Present Current) or 2.0
+(Present Position, Present Velocity, Present Current, Present PWM) and the
+ROS ``dynamixel_msgs/MotorState`` fields into joint angles, speeds and
+uncalibrated torques, and back. The models themselves are in
+:mod:`dynamics.servo.catalogue` (one module per family, each figure with its
+e-manual source); per-joint calibrations, mapping those torques onto the URDF
+joints, in :mod:`dynamics.servo.calibration`.
 
-Sign convention: a servo's Present Load sign (bit 10 set = CW) is in the
-servo's own sense, and so is the sign of every fraction and torque a
-:class:`ServoSpec` method returns. Mapping that sense onto the URDF joint's
-positive direction is the job of :attr:`ServoCalibration.direction`. Position
-ticks above ``centre_tick`` give positive angles; if the servo is mounted
-against the joint axis, the URDF must flip the axis to match.
+Three torque readings, by what the servo reports (:attr:`ServoSpec.reading`):
+
+* Present Load (protocol 1.0): a signed fraction of the stall torque,
+  ``τ = fraction · τ_stall(V)``;
+* Present Current: ``τ = k_t · I`` (k_t at the output shaft, gear included);
+* Present PWM: the duty d through the DC motor model,
+  ``τ = k_t (d · V − k_t · ω) / R`` (ω the output speed).
+
+Sign convention: a servo's reading sign (Present Load bit 10 set = CW;
+protocol 2.0 two's complement, negative = CW) is in the servo's own sense,
+and so is the sign of every fraction and torque a :class:`ServoSpec` method
+returns. Mapping that sense onto the URDF joint's positive direction is the
+job of :attr:`ServoCalibration.direction`. Position ticks above
+``centre_tick`` give positive angles; if the servo is mounted against the
+joint axis, the URDF must flip the axis to match.
 
 Every conversion takes a scalar or an array (vectorised) and returns the same
 kind. Out-of-range values raise :class:`~dynamics.exceptions.ServoRangeError`,
@@ -23,6 +35,7 @@ the first offending element (C order).
 from __future__ import annotations
 
 import itertools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,10 +90,25 @@ class ServoSpec:
             pairs, sorted by voltage.
         voltage_range: Operating supply voltage (min, max) in [V].
         gear_ratio: Gearbox reduction [-].
-        no_load_speed: Output speed without load at 12 V in [rad/s].
+        no_load_speed: Output speed without load at ``rated_voltage`` [rad/s].
         mass_kg: Servo mass in [kg].
         size_m: Case width, height, depth in [m].
-        rpm_per_speed_unit: Present Speed resolution in [rpm/unit].
+        rpm_per_speed_unit: Present Speed (1.0) or Present Velocity (2.0)
+            resolution in [rpm/unit].
+        protocol: The Dynamixel protocol the servo speaks: 1 or 2.
+        reading: What the servo reports of its torque: ``"load"``,
+            ``"current"`` or ``"pwm"`` (the one :attr:`readings` lists first).
+        readings: Every torque reading it has.
+        stall_current: Stall current at 12 V (or the rated voltage) [A].
+        torque_constant: Output torque per motor current, k_t [N·m/A], gear
+            included.
+        resistance: Winding resistance R [Ω].
+        current_unit: Present Current's resolution [A/count] (None: none).
+        current_limit: Largest |Present Current| [counts].
+        current_zero: The Present Current count of zero current (2048 on
+            protocol 1.0's MX-64/106, 0 on protocol 2.0's signed register).
+        pwm_limit: Present PWM counts at 100 % duty (None: not read).
+        rated_voltage: The voltage the datasheet's figures are given at [V].
     """
 
     name: str
@@ -94,6 +122,21 @@ class ServoSpec:
     mass_kg: float
     size_m: tuple[float, float, float]
     rpm_per_speed_unit: float = 0.114
+    protocol: int = 1
+    readings: tuple[str, ...] = ("load",)
+    stall_current: float | None = None
+    torque_constant: float | None = None
+    resistance: float | None = None
+    current_unit: float | None = None
+    current_limit: int | None = None
+    current_zero: int = 0
+    pwm_limit: int | None = None
+    rated_voltage: float = 12.0
+
+    @property
+    def reading(self) -> str:
+        """The torque reading the servo reports first (``readings[0]``)."""
+        return self.readings[0]
 
     def __post_init__(self) -> None:
         # np.interp silently gives nonsense for unsorted points.
@@ -101,6 +144,20 @@ class ServoSpec:
         if not volts or any(b <= a for a, b in itertools.pairwise(volts)):
             reason = "needs at least one point, with strictly increasing voltages"
             raise InvalidInput("stall_torque_points", self.stall_torque_points, reason)
+        if self.protocol not in (1, 2):
+            raise InvalidInput("protocol", self.protocol, "must be 1 or 2")
+        known = ("load", "current", "pwm")
+        if not self.readings or any(r not in known for r in self.readings):
+            reason = f"each must be one of {', '.join(known)}"
+            raise InvalidInput("readings", self.readings, reason)
+        needs = {"current": ("current_unit", "current_limit", "torque_constant")}
+        needs["pwm"] = ("pwm_limit", "torque_constant", "resistance")
+        needs["load"] = () if self.protocol == 1 else ("protocol 1.0",)
+        for reading in self.readings:
+            for name in needs[reading]:
+                if getattr(self, name, None) is None:
+                    reason = f"the {reading} reading needs {name}"
+                    raise InvalidInput("readings", self.readings, reason)
 
     def _register(self, value, argument: str, quantity: str, upper: int):
         """Validate integer register values in [0, upper]; return int64 array."""
@@ -154,11 +211,12 @@ class ServoSpec:
 
         A DC motor's torque at a given PWM duty falls linearly with speed,
         from the stall torque at rest to zero at the no-load speed (12 V
-        datasheet values; both scale with voltage, their ratio does not).
+        datasheet values at ``rated_voltage``; both scale with voltage, their
+        ratio does not).
         In the units of the uncalibrated torque reading: a calibration's
         ``damping`` is ``gain · back_emf``.
         """
-        return float(self.stall_torque(12.0)) / self.no_load_speed
+        return float(self.stall_torque(self.rated_voltage)) / self.no_load_speed
 
     def stall_torque(self, voltage=12.0):
         """Stall torque in [N·m], piecewise linear through the datasheet points.
@@ -187,28 +245,183 @@ class ServoSpec:
         return _out(torque, scalar)
 
     def speed_register_to_rad_s(self, raw):
-        """Present Speed (address 38) as a joint speed [rad/s].
+        """Present Speed (1.0, address 38) or Present Velocity (2.0) [rad/s].
 
-        0–1023 is CCW, the sense in which the position count grows (positive
-        here); bit 10 set (1024–2047) is CW (negative).
+        Protocol 1.0: 0–1023 is CCW, the sense in which the position count
+        grows (positive here); bit 10 set (1024–2047) is CW (negative).
+        Protocol 2.0: a signed 32-bit count, given signed or as the unsigned
+        word the bus carries (two's complement).
 
-        raw: Present Speed in [units], 0–2047.
+        raw: The register in [units] of :attr:`rpm_per_speed_unit`.
         """
+        unit = self.rpm_per_speed_unit * np.pi / 30
+        if self.protocol == 2:
+            arr, scalar = self._signed(raw, "raw", "Present Velocity", 32)
+            return _out(arr * unit, scalar)
         arr, scalar = self._register(raw, "raw", "Present Speed", 2047)
-        magnitude = (arr & _LOAD_MAGNITUDE_MASK) * self.rpm_per_speed_unit * np.pi / 30
+        magnitude = (arr & _LOAD_MAGNITUDE_MASK) * unit
         return _out(np.where(arr & _LOAD_SIGN_BIT, -magnitude, magnitude), scalar)
 
     def rad_s_to_speed_register(self, speed):
         """Present Speed in [units] (numpy int64, nearest step) for a speed [rad/s].
 
-        Speeds beyond the register's 1023 units are clipped, as the servo does.
+        Protocol 1.0: speeds beyond the register's 1023 units are clipped,
+        as the servo does. Protocol 2.0: the signed count.
         """
         arr, scalar = _finite(speed, "speed")
-        units = np.minimum(
-            np.round(np.abs(arr) * 30 / np.pi / self.rpm_per_speed_unit), 1023
-        )
+        units = np.round(np.abs(arr) * 30 / np.pi / self.rpm_per_speed_unit)
+        if self.protocol == 2:
+            raw = (np.sign(arr) * units).astype(np.int64)
+            return np.int64(raw) if scalar else raw
+        units = np.minimum(units, 1023)
         raw = units.astype(np.int64) + np.where((arr < 0) & (units > 0), 1024, 0)
         return np.int64(raw) if scalar else raw
+
+    def _signed(self, value, argument: str, quantity: str, bits: int, limit=None):
+        """A protocol 2.0 signed register, signed or as its unsigned word:
+        int64 array, checked against ``limit`` (|count|) if given."""
+        word = 1 << bits
+        arr, scalar = self._register_any(value, argument)
+        bad = (arr < -(word >> 1)) | (arr >= word)
+        if bad.any():
+            raise ServoRangeError(
+                self.name, quantity, _first(arr, bad), -(word >> 1), word - 1
+            )
+        arr = np.where(arr >= word >> 1, arr - word, arr)
+        if limit is not None:
+            bad = np.abs(arr) > limit
+            if bad.any():
+                raise ServoRangeError(
+                    self.name, quantity, _first(arr, bad), -limit, limit
+                )
+        return arr, scalar
+
+    def _register_any(self, value, argument: str):
+        """Integer register values of any sign: int64 array."""
+        arr, scalar = _to_array(value, argument)
+        if arr.dtype.kind == "f":
+            _finite(arr, argument)
+            bad = arr != np.floor(arr)
+            if bad.any():
+                raise InvalidInput(argument, _first(arr, bad), "must be an integer")
+        return arr.astype(np.int64), scalar
+
+    def _needs(self, reading: str) -> None:
+        if reading not in self.readings:
+            raise InvalidInput(
+                "reading",
+                reading,
+                f"the {self.name} reports {', '.join(self.readings)}, not {reading}",
+            )
+
+    def current_register_to_amps(self, raw):
+        """Present Current as the motor current [A], servo sense.
+
+        Protocol 2.0: a signed 16-bit count (signed or the unsigned word),
+        |count| ≤ :attr:`current_limit`; protocol 1.0 (MX-64/106, address
+        68): ``(raw − 2048)`` counts of :attr:`current_unit`.
+
+        raw: The register [counts].
+        """
+        self._needs("current")
+        if self.protocol == 2:
+            arr, scalar = self._signed(
+                raw, "raw", "Present Current", 16, self.current_limit
+            )
+        else:
+            arr, scalar = self._register(raw, "raw", "Present Current", 4095)
+            arr = arr - self.current_zero
+            bad = np.abs(arr) > self.current_limit
+            if bad.any():
+                raise ServoRangeError(
+                    self.name,
+                    "Present Current",
+                    _first(arr, bad) + self.current_zero,
+                    self.current_zero - self.current_limit,
+                    self.current_zero + self.current_limit,
+                )
+        return _out(arr * self.current_unit, scalar)
+
+    def amps_to_current_register(self, amps):
+        """Present Current [counts] (numpy int64, nearest) for a current [A],
+        clipped at the register's limit as the servo's reading is."""
+        self._needs("current")
+        arr, scalar = _finite(amps, "amps")
+        counts = np.clip(
+            np.rint(arr / self.current_unit), -self.current_limit, self.current_limit
+        ).astype(np.int64)
+        counts = counts + self.current_zero
+        return np.int64(counts) if scalar else counts
+
+    def pwm_register_to_duty(self, raw):
+        """Present PWM as the duty [-], −1 to 1, servo sense.
+
+        raw: A signed 16-bit count (signed or the unsigned word), |raw| ≤
+            :attr:`pwm_limit` (885 counts = 100 % on the X series).
+        """
+        self._needs("pwm")
+        arr, scalar = self._signed(raw, "raw", "Present PWM", 16, self.pwm_limit)
+        return _out(arr / self.pwm_limit, scalar)
+
+    def duty_to_pwm_register(self, duty):
+        """Present PWM [counts] (numpy int64, nearest) for a duty in [−1, 1]."""
+        self._needs("pwm")
+        arr, scalar = _finite(duty, "duty")
+        bad = np.abs(arr) > 1.0
+        if bad.any():
+            raise ServoRangeError(self.name, "duty", _first(arr, bad), -1.0, 1.0)
+        counts = np.rint(arr * self.pwm_limit).astype(np.int64)
+        return np.int64(counts) if scalar else counts
+
+    def current_to_torque(self, amps):
+        """Uncalibrated output torque k_t · I [N·m], servo sense.
+
+        amps: Motor current [A], servo sense.
+        """
+        self._needs("current")
+        arr, scalar = _finite(amps, "amps")
+        return _out(arr * self.torque_constant, scalar)
+
+    def duty_to_torque(self, duty, speed, voltage):
+        """Uncalibrated output torque of a PWM duty [N·m], servo sense: the
+        DC motor's k_t (d · V − k_t · ω) / R, ω the output speed [rad/s].
+
+        duty: PWM duty [-] (−1 to 1). speed: Output speed [rad/s].
+        voltage: Supply [V], > 0 (outside the datasheet's operating range a
+            warning names it: a bench may run a servo beyond its rating).
+        """
+        self._needs("pwm")
+        d, scalar_d = _finite(duty, "duty")
+        w, scalar_w = _finite(speed, "speed")
+        v, scalar_v = _finite(voltage, "voltage")
+        self._check_supply(v)
+        kt, r = self.torque_constant, self.resistance
+        torque = kt * (d * v - kt * w) / r
+        return _out(torque, scalar_d and scalar_w and scalar_v)
+
+    def torque_to_duty(self, torque, speed, voltage):
+        """The PWM duty [-] that gives ``torque`` [N·m] at ``speed`` [rad/s]
+        and ``voltage`` [V] (inverse of :meth:`duty_to_torque`, unbounded)."""
+        self._needs("pwm")
+        tau, scalar_t = _finite(torque, "torque")
+        w, scalar_w = _finite(speed, "speed")
+        v, scalar_v = _finite(voltage, "voltage")
+        self._check_supply(v)
+        kt, r = self.torque_constant, self.resistance
+        return _out((tau * r / kt + kt * w) / v, scalar_t and scalar_w and scalar_v)
+
+    def _check_supply(self, volts: np.ndarray) -> None:
+        bad = volts <= 0
+        if bad.any():
+            raise InvalidInput("voltage", _first(volts, bad), "must be > 0 V")
+        low, high = self.voltage_range
+        outside = (volts < low) | (volts > high)
+        if outside.any():
+            warnings.warn(
+                f"{self.name}: supply {_first(volts, outside)} V is outside its "
+                f"operating range [{low}, {high}] V",
+                stacklevel=3,
+            )
 
     def load_register_to_fraction(self, raw):
         """Present Load as a signed fraction of stall torque [-], servo sense.
@@ -218,6 +431,7 @@ class ServoSpec:
 
         raw: Present Load (address 40, protocol 1.0) in [counts], 0–2047.
         """
+        self._needs("load")
         arr, scalar = self._register(raw, "raw", "Present Load", 2047)
         magnitude = (arr & _LOAD_MAGNITUDE_MASK) / 1024
         fraction = np.where(arr & _LOAD_SIGN_BIT, -magnitude, magnitude)
@@ -231,6 +445,7 @@ class ServoSpec:
         fraction: Fraction of stall torque [-], |fraction| <= 1023/1024,
             negative for CW (servo sense).
         """
+        self._needs("load")
         arr, scalar = _finite(fraction, "fraction")
         self._check_fraction(arr, "load fraction")
         magnitude = np.rint(np.abs(arr) * 1024).astype(np.int64)
@@ -247,6 +462,7 @@ class ServoSpec:
 
         load: The message's ``load`` field [-], |load| <= 1023/1024.
         """
+        self._needs("load")
         arr, scalar = _finite(load, "load")
         self._check_fraction(arr, "ROS load")
         return _out(arr, scalar)
@@ -276,6 +492,7 @@ class ServoSpec:
         fraction: Fraction of stall torque [-], servo sense.
         voltage: Supply voltage in [V].
         """
+        self._needs("load")
         arr, stall, scalar = self._broadcast(fraction, "fraction", voltage)
         return _out(arr * stall, scalar)
 
@@ -285,40 +502,6 @@ class ServoSpec:
         torque: Torque in [N·m], servo sense.
         voltage: Supply voltage in [V].
         """
+        self._needs("load")
         arr, stall, scalar = self._broadcast(torque, "torque", voltage)
         return _out(arr / stall, scalar)
-
-
-MX28 = ServoSpec(
-    name="MX-28",
-    ticks_max=4095,  # ROBOTIS e-manual MX-28: 12-bit position, 0–4095
-    centre_tick=2048,  # e-manual: 2048 is the middle (180°) position
-    # e-manual: 360° over 4096 ticks; the paper rounds this to 0.088°/tick.
-    deg_per_tick=360 / 4096,
-    # e-manual MX-28 stall torque at 11.1, 12 and 14.8 V.
-    stall_torque_points=((11.1, 2.3), (12.0, 2.5), (14.8, 3.1)),
-    voltage_range=(10.0, 14.8),  # e-manual operating voltage
-    gear_ratio=193.0,  # e-manual: 193:1
-    no_load_speed=55 * 2 * np.pi / 60,  # e-manual: 55 rpm at 12 V
-    mass_kg=0.072,  # e-manual: 72 g for MX-28T/R (77 g for AT/AR)
-    size_m=(0.0356, 0.0506, 0.0355),  # e-manual: 35.6 × 50.6 × 35.5 mm
-    rpm_per_speed_unit=0.114,  # e-manual: Present Speed unit 0.114 rpm
-)
-
-AX18A = ServoSpec(
-    name="AX-18A",
-    ticks_max=1023,  # ROBOTIS e-manual AX-18A: 10-bit position, 0–1023
-    centre_tick=512,  # e-manual: 512 is the 150° centre
-    # 300° over 1024 ticks puts tick 512 exactly at the e-manual's 150° centre
-    # (the e-manual and paper round this to 0.29°/tick).
-    deg_per_tick=300 / 1024,
-    stall_torque_points=((12.0, 1.8),),  # e-manual: 1.8 N·m at 12 V only
-    voltage_range=(9.0, 12.0),  # e-manual operating voltage
-    gear_ratio=254.0,  # e-manual: 254:1
-    no_load_speed=97 * 2 * np.pi / 60,  # e-manual: 97 rpm at 12 V
-    mass_kg=0.0559,  # e-manual: 55.9 g (AX-18F is 54.5 g)
-    size_m=(0.032, 0.050, 0.040),  # e-manual: 32 × 50 × 40 mm
-    rpm_per_speed_unit=0.111,  # e-manual: Present Speed unit about 0.111 rpm
-)
-
-SERVOS: dict[str, ServoSpec] = {"MX-28": MX28, "AX-18A": AX18A}
