@@ -145,7 +145,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         None if args.calibration is None else CalibrationResult.load(args.calibration)
     )
     estimator = BatchEstimator(
-        arm, calibration, noise_std=args.noise_std, loss=args.loss
+        arm, calibration, noise_std=args.noise_std, loss=args.loss, com=args.com
     )
     print(estimate_report(estimator.fit(Recording.load(args.recording))))
     return 0
@@ -173,6 +173,17 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 def _com(text: str) -> tuple[float, ...]:
     return _numbers(text, 3, "a centre of mass X,Y,Z [m, tool frame], e.g. 0,0,0")
+
+
+def _add_com_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--com",
+        type=_com,
+        default=None,
+        help="known payload centre of mass X,Y,Z [m, tool frame], e.g. 0,0,0 "
+        "(the object centred on the grasp point): only the mass is estimated "
+        "(default: estimated)",
+    )
 
 
 def _cmd_export_fmu(args: argparse.Namespace) -> int:
@@ -314,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="torque noise [N·m] (default: learnt from the residuals)",
     )
     fit.add_argument("--loss", choices=("l2", "huber"), default="l2")
+    _add_com_option(fit)
     fit.set_defaults(run=_cmd_fit)
 
     cal = sub.add_parser("calibrate", help="fit servo calibrations from known payloads")
@@ -356,13 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     export.add_argument("output", help="the .fmu file to write")
     _add_arm_options(export, calibration=True)
-    export.add_argument(
-        "--com",
-        type=_com,
-        default=None,
-        help="known payload centre of mass X,Y,Z [m, tool frame]: only the mass "
-        "is estimated (default: estimated)",
-    )
+    _add_com_option(export)
     export.add_argument(
         "--noise-std",
         type=float,

@@ -66,10 +66,14 @@ class BatchEstimator:
             estimates it from the residuals' scatter within friction
             segments. A calibration's friction band enters as the bias held
             per segment.
+        com: A known centre of mass (x, y, z) in the tool frame [m] (the
+            paper's object centred on the grasp point: (0, 0, 0)); ``None``
+            estimates it within ``com_bounds``. Known, it is reported as
+            given, with zero std, and the mass alone is fitted (what a
+            one-joint arm or a single pose can tell).
         com_bounds: ((lo, hi) × 3) box for c in the tool frame [m]; the
             default is a 15 cm reach around the grasp point. ``lo == hi``
-            fixes that component (known, e.g. an object centred on the grasp
-            point as in the paper): it is reported as given, with zero std.
+            fixes that component (known in that axis only).
         max_mass: Upper bound on m [kg].
         loss: ``"l2"`` or ``"huber"``.
         huber_delta: Huber threshold in noise standard deviations.
@@ -96,7 +100,8 @@ class BatchEstimator:
         calibration: Mapping[str, ServoCalibration] | None = None,
         *,
         noise_std: float | Sequence[float] | None = None,
-        com_bounds: Sequence[Sequence[float]] = ((-0.15, 0.15),) * 3,
+        com: Sequence[float] | None = None,
+        com_bounds: Sequence[Sequence[float]] | None = None,
         max_mass: float = 5.0,
         loss: str = "l2",
         huber_delta: float = 1.345,
@@ -105,6 +110,15 @@ class BatchEstimator:
     ) -> None:
         if loss not in ("l2", "huber"):
             raise ValueError(f"loss must be 'l2' or 'huber', got {loss!r}")
+        if com is not None:
+            if com_bounds is not None:
+                raise ValueError("give com (known) or com_bounds (a box), not both")
+            known = np.asarray(com, dtype=float)
+            if known.shape != (3,) or not np.isfinite(known).all():
+                raise ValueError(f"com must be 3 finite numbers [m], got {com!r}")
+            com_bounds = np.column_stack([known, known])
+        elif com_bounds is None:
+            com_bounds = ((-0.15, 0.15),) * 3
         bounds = np.asarray(com_bounds, dtype=float)
         if bounds.shape != (3, 2) or not (bounds[:, 0] <= bounds[:, 1]).all():
             raise ValueError(

@@ -70,20 +70,23 @@ def _size(size, nq: int) -> int:
 class Layout:
     """Named blocks of a flat vector, laid out one after another.
 
-    Each block becomes an attribute: an int for a block of size one, a slice
-    otherwise; ``size`` is the vector's length, ``blocks`` the table and
-    ``spans`` block name → (start, size), the same for a block of any size
-    (code generators use it: nq = 1 makes per-joint blocks ints). A size is
+    Each block becomes an attribute: an int for a scalar block (declared
+    size 1), a slice otherwise, per-joint blocks included however many joints
+    there are (a one-joint arm's ``q`` is ``slice(k, k + 1)``, so values
+    written there keep their shape); ``size`` is the vector's length,
+    ``blocks`` the table and ``spans`` block name → (start, size). A size is
     an int, ``"nq"`` or ``"k·nq"`` (k entries per joint).
     """
 
     def __init__(self, name: str, blocks, nq: int = 0) -> None:
         self.name = name
-        self.blocks = tuple((b, _size(s, nq), doc) for b, s, doc in blocks)
+        declared = tuple(blocks)
+        self.blocks = tuple((b, _size(s, nq), doc) for b, s, doc in declared)
         self.spans: dict[str, tuple[int, int]] = {}
         at = 0
-        for block, size, _ in self.blocks:
-            setattr(self, block, at if size == 1 else slice(at, at + size))
+        for (block, size, _), (_, kind, _) in zip(self.blocks, declared, strict=True):
+            scalar = kind == 1  # an int 1, not a per-joint block of one joint
+            setattr(self, block, at if scalar else slice(at, at + size))
             self.spans[block] = (at, size)
             at += size
         self.size = at

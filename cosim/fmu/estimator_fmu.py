@@ -80,7 +80,7 @@ _PARAM_UNITS = {
 def _parameters(nq: int, values: np.ndarray) -> list[Variable]:
     spans = param_layout(nq).spans
     out: list[Variable] = []
-    for name, _, doc in PARAM_BLOCKS:
+    for name, declared, doc in PARAM_BLOCKS:
         start, size = spans[name]
         unit = _PARAM_UNITS.get(name, "")
         if name in ("prior", "prior_std"):  # m [kg], then m·c [kg·m]
@@ -95,7 +95,7 @@ def _parameters(nq: int, values: np.ndarray) -> list[Variable]:
                     )
                 )
             continue
-        if size == 1:
+        if declared == 1:  # a scalar; per-joint blocks are vectors for any nq
             out.append(Variable(name, "parameter", values[start], doc, unit))
         else:
             out += vector(name, "parameter", values[start : start + size], doc, unit)
