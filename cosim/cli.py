@@ -16,8 +16,10 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
+import yaml
 
 from dynamics import ArmModel, DynamicsError, Payload
 from estimator import (
@@ -147,8 +149,56 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     estimator = BatchEstimator(
         arm, calibration, noise_std=args.noise_std, loss=args.loss, com=args.com
     )
-    print(estimate_report(estimator.fit(Recording.load(args.recording))))
+    print(estimate_report(estimator.fit(_recording(args.recording, args))))
     return 0
+
+
+#: What a ``--columns`` file may hold (estimator.read_log's arguments).
+_COLUMN_FILE_KEYS = ("columns", "units", "cutoff")
+
+
+def _recording(path: str, args: argparse.Namespace) -> Recording:
+    """A saved recording (.npz), or a CSV/JSON servo log read by
+    :func:`estimator.read_log` with ``--servos`` and ``--columns``."""
+    if getattr(args, "columns", None) is None:
+        if Path(path).suffix.lower() == ".csv":
+            raise ValueError(f"{path}: a CSV log needs --servos and --columns")
+        return Recording.load(path)  # says what a JSON file that is none is
+    from estimator import read_log
+
+    if args.servos is None:
+        raise ValueError(f"{path}: a CSV or JSON log needs --servos and --columns")
+    spec = yaml.safe_load(Path(args.columns).read_text())
+    if not isinstance(spec, dict) or "columns" not in spec:
+        raise ValueError(
+            f"{args.columns}: needs a 'columns' mapping (estimator.read_log's fields)"
+        )
+    unknown = set(spec) - set(_COLUMN_FILE_KEYS)
+    if unknown:
+        raise ValueError(
+            f"{args.columns}: unknown keys {sorted(unknown)} "
+            f"(known: {', '.join(_COLUMN_FILE_KEYS)})"
+        )
+    options = {"cutoff": float(spec["cutoff"])} if "cutoff" in spec else {}
+    servos = [s.strip() for s in args.servos.split(",")]
+    return read_log(path, servos, spec["columns"], spec.get("units"), **options)
+
+
+def _add_log_options(parser: argparse.ArgumentParser, servos: bool = True) -> None:
+    if servos:
+        parser.add_argument(
+            "--servos",
+            default=None,
+            help="the joints' servos, comma-separated (e.g. MX-28,AX-18A; any "
+            "case): needed to read a CSV or JSON log",
+        )
+    parser.add_argument(
+        "--columns",
+        default=None,
+        help="YAML file mapping a CSV/JSON log's columns: 'columns' (t, q, v, "
+        "a, load | current | pwm, voltage), optional 'units' and 'cutoff' "
+        "(estimator.read_log)",
+    )
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -157,7 +207,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     servos = (
         None if args.servos is None else [s.strip() for s in args.servos.split(",")]
     )
-    recordings = [Recording.load(path) for path in args.recordings]
+    recordings = [_recording(path, args) for path in args.recordings]
     result = calibrate(arm, recordings, servos=servos)
     for name, cal in result.calibrations.items():
         print(
@@ -315,8 +365,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     model.set_defaults(run=_cmd_model)
 
-    fit = sub.add_parser("fit", help="estimate the payload of a saved recording")
-    fit.add_argument("recording", help="a .npz file written by Recording.save")
+    fit = sub.add_parser("fit", help="estimate the payload of a recording or log")
+    fit.add_argument(
+        "recording",
+        help="a .npz file written by Recording.save, or a CSV/JSON servo log "
+        "(with --servos and --columns)",
+    )
     _add_arm_options(fit, calibration=True)
     fit.add_argument(
         "--noise-std",
@@ -326,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fit.add_argument("--loss", choices=("l2", "huber"), default="l2")
     _add_com_option(fit)
+    _add_log_options(fit)
     fit.set_defaults(run=_cmd_fit)
 
     cal = sub.add_parser("calibrate", help="fit servo calibrations from known payloads")
@@ -343,8 +398,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the joints' servos, comma-separated, e.g. MX-28,AX-18A (the paper's "
         "arm): their datasheet back-EMF becomes each joint's damping "
-        "(default: none, damping 0)",
+        "(default: none, damping 0); also how a CSV or JSON log is read",
     )
+    _add_log_options(cal, servos=False)
     cal.set_defaults(run=_cmd_calibrate)
 
     sim = sub.add_parser(

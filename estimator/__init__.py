@@ -11,9 +11,11 @@ from .exceptions import (
     BadSample,
     BadShape,
     EstimatorError,
+    LogError,
     NotEnoughData,
     RecordingFileError,
 )
+from .log_reader import read_log
 from .online_estimator import OnlineEstimator
 from .online_tuning import OnlineTuning
 from .paper_estimator import PaperEstimator, PaperOutput, PaperRun
@@ -27,6 +29,7 @@ __all__ = [
     "BatchEstimator",
     "CalibrationResult",
     "EstimatorError",
+    "LogError",
     "NotEnoughData",
     "OnlineEstimator",
     "OnlineTuning",
@@ -38,4 +41,5 @@ __all__ = [
     "RecordingFileError",
     "calibrate",
     "cramer_rao_bound",
+    "read_log",
 ]

@@ -74,3 +74,19 @@ class RecordingFileError(EstimatorError, ValueError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"{self.path}: {reason}")
+
+
+class LogError(EstimatorError, ValueError):
+    """A servo log cannot be read as a :class:`~estimator.Recording`.
+
+    Attributes:
+        path: The file.
+        column: The column (or field, or ``"file"``) that is wrong.
+        reason: What is wrong, in words (with the sample where one is).
+    """
+
+    def __init__(self, path, column, reason: str) -> None:
+        self.path = str(path)
+        self.column = column
+        self.reason = reason
+        super().__init__(f"{self.path}: {column}: {reason}")

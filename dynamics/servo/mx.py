@@ -18,8 +18,6 @@ import numpy as np
 
 from .spec import ServoSpec
 
-_RPM = 2 * np.pi / 60  # [rad/s per rpm]
-
 MX28 = ServoSpec(
     name="MX-28",
     ticks_max=4095,  # e-manual MX-28: 12-bit position, 0–4095
@@ -30,7 +28,7 @@ MX28 = ServoSpec(
     stall_torque_points=((11.1, 2.3), (12.0, 2.5), (14.8, 3.1)),
     voltage_range=(10.0, 14.8),  # e-manual operating voltage
     gear_ratio=193.0,  # e-manual: 193:1
-    no_load_speed=55 * _RPM,  # e-manual: 55 rpm at 12 V
+    no_load_speed=55 * 2 * np.pi / 60,  # e-manual: 55 rpm at 12 V
     mass_kg=0.072,  # e-manual: 72 g for MX-28T/R (77 g for AT/AR)
     size_m=(0.0356, 0.0506, 0.0355),  # e-manual: 35.6 × 50.6 × 35.5 mm
     rpm_per_speed_unit=0.114,  # e-manual: Present Speed unit 0.114 rpm
@@ -50,7 +48,7 @@ _MX64 = dict(
     stall_torque_points=((11.1, 5.5), (12.0, 6.0), (14.8, 7.3)),
     voltage_range=(10.0, 14.8),
     gear_ratio=200.0,
-    no_load_speed=63 * _RPM,
+    no_load_speed=63 * 2 * np.pi / 60,
     mass_kg=0.126,
     size_m=(0.0402, 0.0611, 0.041),
     stall_current=4.1,
@@ -67,7 +65,7 @@ _MX106 = dict(
     stall_torque_points=((11.1, 8.0), (12.0, 8.4), (14.8, 10.0)),
     voltage_range=(10.0, 14.8),
     gear_ratio=225.0,
-    no_load_speed=45 * _RPM,
+    no_load_speed=45 * 2 * np.pi / 60,
     mass_kg=0.153,
     size_m=(0.0402, 0.0651, 0.046),
     stall_current=5.2,

@@ -16,8 +16,6 @@ import numpy as np
 
 from .spec import ServoSpec
 
-_RPM = 2 * np.pi / 60  # [rad/s per rpm]
-
 _X_SERIES = dict(
     ticks_max=4095,  # e-manual: 0–4095 in position control mode
     centre_tick=2048,
@@ -34,7 +32,7 @@ XL330 = ServoSpec(
     voltage_range=(3.7, 6.0),  # e-manual operating voltage
     rated_voltage=5.0,
     gear_ratio=288.35,  # e-manual: 288.35:1
-    no_load_speed=103 * _RPM,  # e-manual: 103 rpm at 5.0 V
+    no_load_speed=103 * 2 * np.pi / 60,  # e-manual: 103 rpm at 5.0 V
     mass_kg=0.018,  # e-manual: 18 g
     size_m=(0.020, 0.034, 0.026),  # e-manual: 20 × 34 × 26 mm
     stall_current=1.47,  # e-manual: 1.47 A at 5.0 V
@@ -50,7 +48,7 @@ XM430 = ServoSpec(
     stall_torque_points=((11.1, 3.8), (12.0, 4.1), (14.8, 4.8)),  # e-manual
     voltage_range=(10.0, 14.8),  # e-manual operating voltage
     gear_ratio=353.5,  # e-manual: 353.5:1
-    no_load_speed=46 * _RPM,  # e-manual: 46 rpm at 12 V
+    no_load_speed=46 * 2 * np.pi / 60,  # e-manual: 46 rpm at 12 V
     mass_kg=0.082,  # e-manual: 82 g
     size_m=(0.0285, 0.0465, 0.034),  # e-manual: 28.5 × 46.5 × 34 mm
     stall_current=2.3,  # e-manual: 2.3 A at 12 V
