@@ -32,6 +32,10 @@ from .segments import (
     within_variance,
 )
 
+#: How many of its own standard deviations (√(2/dof)) χ²/dof may exceed 1
+#: for ``valid``.
+CHI2_SIGMAS = 4.0
+
 
 class BatchEstimator:
     """Generalised least-squares (or Huber) fit of θ = (m, c) with CasADi and IPOPT.
@@ -55,8 +59,13 @@ class BatchEstimator:
     samples. The Huber loss is handled by iteratively reweighting it.
 
     ``valid`` needs an identifiable mass with std ≤ ``valid_mass_std``, a
-    converged solver, and no estimated value pinned at its box; ``settled``
-    means the solver converged.
+    converged solver, no estimated value pinned at its box, and residuals
+    that agree with the noise and friction model: χ²/dof within
+    :data:`CHI2_SIGMAS` of its expectation 1 (χ²/dof has a standard
+    deviation of √(2/dof)), so that a model 4σ off (a calibration from
+    another servo, a load change inside the recording) is not flown with;
+    ``settled`` means the solver converged. The covariance is widened by
+    χ²/dof where that exceeds 1 either way.
 
     Args:
         arm: The arm model.
@@ -357,11 +366,13 @@ class BatchEstimator:
             extras["offset"] = x[4 + nq :]
             extras["calibration_covariance"] = cov[4:, 4:]
         usable_mass = mask[0] and cov[0, 0] <= self.valid_mass_std**2
+        consistent = chi2 / dof <= 1.0 + CHI2_SIGMAS * np.sqrt(2.0 / dof)
+        extras["consistent"] = bool(consistent)
         return PayloadEstimate.from_parameters(
             theta,
             cov[:4, :4],
             mask,
-            valid=bool(converged and usable_mass and not pinned.any()),
+            valid=bool(converged and usable_mass and consistent and not pinned.any()),
             settled=bool(converged),
             residual_rms=float(np.sqrt(np.mean(residual**2))),
             condition_number=cond,

@@ -1,0 +1,70 @@
+"""valid means the residuals agree with the noise model (estimator.batch_estimator).
+
+A fit whose residuals are several of χ²'s own standard deviations off its
+noise model (a load change inside the recording, a noise four times what
+the estimator was told) must not say valid, whatever else looks fine.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynamics import ArmModel, Payload
+from estimator import BatchEstimator, Recording
+from estimator.batch_estimator import CHI2_SIGMAS
+
+URDF = Path(__file__).parent / "data" / "pendulum.urdf"
+NOISE = 0.002  # [N·m]
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return ArmModel.from_urdf(URDF, "mount", "tip")
+
+
+def _swing(arm, masses, noise, seed=0):
+    n = len(masses)
+    t = np.arange(n) * 0.02
+    q = (0.6 * np.sin(2 * np.pi * 0.3 * t))[:, None]
+    tau = np.array(
+        [
+            arm.joint_torques(qk, payload=Payload(m))
+            for qk, m in zip(q, masses, strict=True)
+        ]
+    )
+    tau += noise * np.random.default_rng(seed).standard_normal(tau.shape)
+    return Recording(t=t, q=q, tau=tau)
+
+
+def test_a_fit_that_agrees_with_its_noise_is_valid(pendulum):
+    fit = BatchEstimator(pendulum, com=(0, 0, 0), noise_std=NOISE).fit(
+        _swing(pendulum, [0.2] * 400, NOISE)
+    )
+    assert fit.valid and fit.extras["consistent"]
+    # χ²/dof of white noise over 400 samples: 1 ± √(2/400) = 1 ± 0.07
+    assert abs(fit.extras["chi2_per_dof"] - 1.0) < CHI2_SIGMAS * np.sqrt(2 / 400)
+
+
+def test_noise_four_times_what_it_was_told_is_not_valid(pendulum):
+    fit = BatchEstimator(pendulum, com=(0, 0, 0), noise_std=NOISE).fit(
+        _swing(pendulum, [0.2] * 400, 4 * NOISE)
+    )
+    assert fit.extras["chi2_per_dof"] > 10  # 16 expected
+    assert not fit.valid
+    # the σ is widened by √(χ²/dof): an honest width though not valid
+    told = BatchEstimator(pendulum, com=(0, 0, 0), noise_std=4 * NOISE).fit(
+        _swing(pendulum, [0.2] * 400, 4 * NOISE)
+    )
+    assert fit.mass_std == pytest.approx(told.mass_std, rel=0.2)
+
+
+def test_a_load_change_inside_the_recording_is_not_valid(pendulum):
+    masses = [0.2] * 200 + [0.3] * 200
+    fit = BatchEstimator(pendulum, com=(0, 0, 0), noise_std=NOISE).fit(
+        _swing(pendulum, masses, NOISE)
+    )
+    assert not fit.valid
+    assert not fit.extras["consistent"]
