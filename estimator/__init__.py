@@ -4,6 +4,7 @@
 >>> estimate = BatchEstimator(arm).fit(recording)      # doctest: +SKIP
 """
 
+from .bag_reader import read_bag
 from .batch_estimator import BatchEstimator
 from .calibration import CalibrationResult, calibrate
 from .cramer_rao import cramer_rao_bound
@@ -41,5 +42,6 @@ __all__ = [
     "RecordingFileError",
     "calibrate",
     "cramer_rao_bound",
+    "read_bag",
     "read_log",
 ]
