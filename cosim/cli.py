@@ -236,6 +236,51 @@ def _add_com_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _cmd_live(args: argparse.Namespace) -> int:
+    from estimator.live import run_live
+    from estimator.servo_bus import ServoBus
+
+    out = None if args.log is None else check_output(args.log, "recording")
+    arm = _arm(args)
+    calibration = (
+        None if args.calibration is None else CalibrationResult.load(args.calibration)
+    )
+    servos = [s.strip() for s in args.servos.split(",")]
+    try:
+        ids = [int(i) for i in args.ids.split(",")]
+    except ValueError:
+        raise ValueError(f"--ids {args.ids!r}: servo ids, e.g. 1,2") from None
+    if len(ids) != len(servos):
+        raise ValueError(f"--ids {args.ids!r}: one id per servo ({len(servos)})")
+    options = {} if args.noise_std is None else {"noise_std": args.noise_std}
+    if args.com is not None:
+        options["com"] = args.com
+
+    def report(t, estimate, sample) -> None:
+        missing = "; ".join(e for e in sample.errors if e)
+        print(
+            f"{t:8.2f} s  mass {estimate.mass:8.4f} kg ± {estimate.mass_std:.4f}  "
+            f"valid {estimate.valid!s:<5}" + (f"  ({missing})" if missing else ""),
+            flush=True,
+        )
+
+    with ServoBus(args.port, servos, ids, args.baud) as bus:
+        run = run_live(
+            bus,
+            arm,
+            calibration,
+            rate=args.rate,
+            reads=args.reads,
+            duration=args.duration,
+            log=out,
+            report=report,
+            **options,
+        )
+    if out is not None and run.recording is not None:
+        print(f"wrote {out} ({len(run.samples)} reads)")
+    return 0
+
+
 def _cmd_export_fmu(args: argparse.Namespace) -> int:
     from .fmu import export_fmu  # fmpy's headers and the C compiler
 
@@ -417,6 +462,30 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="seed of the sensor noise (default: 0)"
     )
     sim.set_defaults(run=_cmd_simulate)
+
+    live = sub.add_parser("live", help="read live servos and print the online estimate")
+    live.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0")
+    live.add_argument(
+        "--servos",
+        required=True,
+        help="the joints' servos in the arm's order, e.g. MX-28,AX-18A (one protocol)",
+    )
+    live.add_argument("--ids", required=True, help="their servo ids, e.g. 1,2")
+    live.add_argument("--baud", type=int, default=1_000_000, help="default 1000000")
+    live.add_argument("--rate", type=float, default=50.0, help="reads per s (50)")
+    live.add_argument(
+        "--duration", type=float, default=None, help="[s] (default: Ctrl-C)"
+    )
+    live.add_argument(
+        "--reads", type=int, default=None, help="stop after this many reads"
+    )
+    live.add_argument("--log", default=None, help="recording .npz of every read")
+    live.add_argument(
+        "--noise-std", type=float, default=None, help="torque noise [N·m]"
+    )
+    _add_arm_options(live, calibration=True)
+    _add_com_option(live)
+    live.set_defaults(run=_cmd_live)
 
     export = sub.add_parser(
         "export-fmu",
