@@ -99,6 +99,43 @@ def _weigh(log, cal):
     return mass, std
 
 
+def _product(files, arm) -> None:
+    """skyscale's own path: calibrate(moving=True), then the batch fit."""
+    from estimator import BatchEstimator, calibrate
+
+    runs = []
+    for path in files:
+        meta = json.loads(path.read_text())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            rec = read_log(path, ["XL330"], COLUMNS, cutoff=8.0)
+        enabled = np.array([e["torque_enable"] for e in meta["entries"]], dtype=bool)
+        runs.append((meta, rec.select(enabled)))
+    train = [r for m, r in runs if m["trajectory"] in CALIBRATION]
+    result = calibrate(arm, train, [MASS] * len(train), moving=True)
+    cal = result.calibrations["joint1"]
+    print(
+        f"skyscale (calibrate(moving=True), BatchEstimator): gain {cal.gain:.3f}, "
+        f"Coulomb {cal.coulomb:.4f} N·m, viscous {cal.damping:.4f} N·m·s/rad, "
+        f"band ±{cal.friction:.3f} N·m, noise {result.noise_std[0]:.3f} N·m"
+    )
+    errors = []
+    for meta, rec in runs:
+        if meta["trajectory"] in CALIBRATION:
+            continue
+        fit = BatchEstimator(
+            arm, result, com=(0.0, 0.0, 0.0), noise_std=result.noise_std
+        ).fit(rec)
+        err = (fit.mass - MASS) / MASS
+        errors.append(abs(err))
+        print(
+            f"  {meta['trajectory']:<16} kp {meta['kp']:>3}: {fit.mass:.3f} ± "
+            f"{fit.mass_std:.3f} kg ({100 * err:+5.1f} %, "
+            f"{abs(fit.mass - MASS) / fit.mass_std:5.1f} σ), valid {fit.valid}"
+        )
+    print(f"  mean |error| {100 * np.mean(errors):.1f} %  (target ≤ 3 % on every log)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -111,6 +148,7 @@ def main() -> None:
     arm = ArmModel.from_urdf(
         ROOT / "tests" / "data" / "pendulum.urdf", "mount", "tip", armature=[ARMATURE]
     )
+    _product(files, arm)
     logs = [_log(f, arm) for f in files]
     train = [x for x in logs if x[0]["trajectory"] in CALIBRATION]
     test = [x for x in logs if x[0]["trajectory"] not in CALIBRATION]

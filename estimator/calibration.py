@@ -137,8 +137,14 @@ def calibrate(
     recordings: Sequence[Recording],
     payloads: Sequence[Payload | float | np.ndarray | None] | None = None,
     servos: Sequence[ServoSpec | str] | None = None,
+    *,
+    moving: bool = False,
 ) -> CalibrationResult:
     """Fit each joint's gain, offset, direction and friction band.
+
+    ``moving=True`` fits on the samples where the joints slide instead, with
+    Coulomb and viscous friction (:func:`estimator.moving_calibration.
+    calibrate_moving`): for a bench or a manoeuvre that never holds still.
 
     The data are cut into static segments (one load, one run, the joints
     still: :func:`~estimator.segments.static_segments`). On
@@ -177,6 +183,10 @@ def calibrate(
     """
     if not recordings:
         raise NotEnoughData(2, 0, "no recordings")
+    if moving:  # the fitted viscous term holds the back-EMF too
+        from .moving_calibration import calibrate_moving
+
+        return calibrate_moving(arm, recordings, payloads)
     back_emf = _back_emf(arm, servos)
     payloads = [None] * len(recordings) if payloads is None else list(payloads)
     if len(payloads) != len(recordings):
