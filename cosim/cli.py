@@ -498,7 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--noise-std",
         type=float,
         default=None,
-        help="torque noise σ [N·m] (default: the estimator's, 0.01)",
+        help="torque noise σ [N·m] (default: the calibration's, else 0.01)",
     )
     export.add_argument("--fmi-version", type=int, choices=(2, 3), default=2)
     export.set_defaults(run=_cmd_export_fmu)

@@ -71,10 +71,11 @@ class BatchEstimator:
         arm: The arm model.
         calibration: Joint name → ServoCalibration (or a CalibrationResult);
             missing joints are uncalibrated.
-        noise_std: Torque noise per joint [N·m] (scalar or (nq,)); ``None``
-            estimates it from the residuals' scatter within friction
-            segments. A calibration's friction band enters as the bias held
-            per segment.
+        noise_std: Torque noise per joint [N·m] (scalar or (nq,)); ``None``:
+            the calibration's (each joint's ``noise_std``, what ``calibrate``
+            measured) where every joint has one, else estimated from the
+            residuals' scatter within friction segments. A calibration's
+            friction band enters as the bias held per segment.
         com: A known centre of mass (x, y, z) in the tool frame [m] (the
             paper's object centred on the grasp point: (0, 0, 0)); ``None``
             estimates it within ``com_bounds``. Known, it is reported as
@@ -139,6 +140,9 @@ class BatchEstimator:
             raise ValueError(f"max_mass must be > 0, got {max_mass!r}")
         self.arm = arm
         self.calibrations = calibration_list(arm, calibration)
+        measured = [cal.noise_std for cal in self.calibrations]
+        if noise_std is None and None not in measured:
+            noise_std = measured  # what the calibration measured
         self.noise_std = (
             None
             if noise_std is None

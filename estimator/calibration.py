@@ -39,7 +39,8 @@ class CalibrationResult:
         n_poses: Distinct poses in the data.
         n_samples: Samples used.
         noise_std: Jitter of each joint's reading within a static segment,
-            in joint torque [N·m] — a noise level for the estimators.
+            in joint torque [N·m] — a noise level for the estimators (each
+            calibration carries its joint's as ``noise_std`` too).
         n_segments: Static segments (run, pose, load) the fit used.
     """
 
@@ -57,7 +58,9 @@ class CalibrationResult:
 
     @staticmethod
     def load(path: str | Path) -> dict[str, ServoCalibration]:
-        """Read calibrations written by :meth:`save` (both estimators take them)."""
+        """Read calibrations written by :meth:`save`: joint name →
+        :class:`ServoCalibration`, each with the ``noise_std`` it measured
+        (both estimators take them, and that noise by default)."""
         return load_calibration(path)
 
 
@@ -273,6 +276,11 @@ def calibrate(
                 held_out = cal.load_torque(seg_reading[test, j], seg_motion[test, j])
                 errors[test, j] = seg_model[test, j] - held_out
         cv_rms = np.sqrt(np.nanmean(errors**2, axis=0))
+    # each calibration carries the noise it measured, through its file too
+    fitted = [
+        replace(cal, noise_std=float(s)) if s > 0 else cal
+        for cal, s in zip(fitted, noise_std, strict=True)
+    ]
     return CalibrationResult(
         calibrations=dict(zip(arm.joint_names, fitted, strict=True)),
         residual_rms=residual_rms,

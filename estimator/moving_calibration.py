@@ -85,11 +85,17 @@ def calibrate_moving(
         left = model[:, j] - _apply(cal, reading[:, j], speed[:, j])
         at_rest = ~sliding
         band = float(np.percentile(np.abs(left[at_rest]), 99)) if at_rest.any() else 0.0
+        noise.append(float(np.std(left[sliding])))
         cal = ServoCalibration(
-            cal.gain, cal.offset, band, cal.direction, cal.coulomb, cal.damping
+            cal.gain,
+            cal.offset,
+            band,
+            cal.direction,
+            cal.coulomb,
+            cal.damping,
+            noise_std=noise[-1] if noise[-1] > 0 else None,
         )
         fitted.append(cal)
-        noise.append(float(np.std(left[sliding])))
         residual_rms.append(float(np.sqrt(np.mean(left[sliding] ** 2))))
         errors = []
         for i in np.unique(run):

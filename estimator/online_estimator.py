@@ -80,7 +80,9 @@ class OnlineEstimator:
             back-EMF: ``damping·v`` is taken off each reading, v the
             sample's joint velocity (none given: zero, nothing taken off).
         noise_std: White torque noise σ per joint, scalar or (nq,) [N·m],
-            > 0 (not the friction band: that is ``calibration``'s).
+            > 0 (not the friction band: that is ``calibration``'s). Default:
+            each joint's calibration's ``noise_std`` (what ``calibrate``
+            measured), else 0.01 N·m.
         saturation: (nq,) limit of a reading [N·m]; a reading with
             abs(reading) ≥ it is flagged. Default +inf (no check); pass e.g.
             stall torque × 1023/1024, the Present Load register's end.
@@ -106,7 +108,7 @@ class OnlineEstimator:
         arm,
         calibration=None,
         *,
-        noise_std=0.01,
+        noise_std=None,
         saturation=None,
         com=None,
         **tuning,

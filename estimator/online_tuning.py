@@ -127,8 +127,24 @@ class OnlineTuning:
                 raise InvalidInput(f.name, getattr(self, f.name), "must be > 0")
 
 
+#: The online estimator's white noise where neither the caller nor the
+#: calibration gives one [N·m].
+DEFAULT_NOISE_STD = 0.01
+
+
+def default_noise(arm, calibration, noise_std) -> np.ndarray:
+    """Each joint's noise σ [N·m]: ``noise_std`` if given, else its
+    calibration's ``noise_std``, else :data:`DEFAULT_NOISE_STD`."""
+    if noise_std is not None:
+        return np.broadcast_to(np.asarray(noise_std, dtype=float), (arm.nq,))
+    cal = calibration_list(arm, calibration)
+    return np.array(
+        [DEFAULT_NOISE_STD if c.noise_std is None else c.noise_std for c in cal]
+    )
+
+
 def step_parameters(
-    arm, calibration=None, noise_std=0.01, saturation=None, tuning=None, com=None
+    arm, calibration=None, noise_std=None, saturation=None, tuning=None, com=None
 ):
     """The flat ``params`` vector of ``skyscale_online_step`` (``PARAM_BLOCKS``).
 
@@ -140,8 +156,9 @@ def step_parameters(
             0). Its ``coulomb`` is the direction term's friction,
             ``friction`` the residual band of the consider bias, ``damping``
             the motor's back-EMF.
-        noise_std: White torque noise σ, scalar or (nq,) [N·m], > 0; the
-            calibration's friction band is a separate, considered bias.
+        noise_std: White torque noise σ, scalar or (nq,) [N·m], > 0; None:
+            :func:`default_noise` (the calibration's). The calibration's
+            friction band is a separate, considered bias.
         saturation: (nq,) reading limits [N·m], or None for +inf (no check).
         tuning: An :class:`OnlineTuning`; None for the defaults.
         com: The known centre of mass (3,) [m, tool frame], or None
@@ -157,7 +174,7 @@ def step_parameters(
     params = np.zeros(lay.size)
     for key in ("gain", "offset", "friction", "direction", "coulomb", "damping"):
         params[getattr(lay, key)] = [getattr(c, key) for c in cal]
-    sigma = np.broadcast_to(np.asarray(noise_std, dtype=float), (nq,))
+    sigma = default_noise(arm, calibration, noise_std)
     if not (np.isfinite(sigma) & (sigma > 0)).all():
         raise InvalidInput("noise_std", noise_std, f"needs {nq} values > 0 [N·m]")
     limit = np.full(nq, np.inf) if saturation is None else np.asarray(saturation, float)

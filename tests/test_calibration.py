@@ -155,3 +155,35 @@ def test_coulomb_term_is_found_when_segments_are_reached_both_ways(arm):
         assert fit.coulomb == pytest.approx(0.025, rel=5e-3)
         assert fit.gain == pytest.approx(2.0, rel=5e-4)
         assert fit.friction < 5e-4
+
+
+def test_the_calibration_carries_its_noise_to_both_estimators(tmp_path):
+    # issue 13: an estimator built from a calibration file used 0.01 N·m
+    from pathlib import Path
+
+    from dynamics import ArmModel, Payload
+    from dynamics.servo import ServoCalibration, load_calibration, save_calibration
+    from estimator import BatchEstimator, OnlineEstimator, Recording
+
+    arm = ArmModel.from_urdf(
+        Path(__file__).parent / "data" / "pendulum.urdf", "mount", "tip"
+    )
+    path = tmp_path / "cal.json"
+    save_calibration(path, {"joint1": ServoCalibration(noise_std=0.003)})
+    cal = load_calibration(path)
+    assert cal["joint1"].noise_std == 0.003
+    online = OnlineEstimator(arm, cal, com=(0, 0, 0))
+    from estimator.online_layout import param_layout
+
+    # the step's parameters hold the σ per joint
+    assert online._params[param_layout(1).noise_std] == pytest.approx(0.003)
+    assert BatchEstimator(arm, cal).noise_std.tolist() == [0.003]
+    # given explicitly, the caller's wins; no calibration noise: the default
+    assert BatchEstimator(arm, cal, noise_std=0.02).noise_std.tolist() == [0.02]
+    assert BatchEstimator(arm).noise_std is None  # learnt from the residuals
+    t = np.arange(50) * 0.02
+    q = (0.5 * np.sin(t))[:, None]
+    tau = np.array([arm.joint_torques(qk, payload=Payload(0.1)) for qk in q])
+    assert online.run(Recording(t=t, q=q, tau=tau))[-1].mass == pytest.approx(
+        0.1, rel=0.05
+    )

@@ -69,6 +69,7 @@ def test_calibration_on_one_joint(pendulum):
     assert cal.gain == pytest.approx(1.0, abs=0.02)
     assert abs(cal.offset) < 5 * NOISE
     assert result.noise_std[0] == pytest.approx(NOISE, rel=0.2)
+    assert cal.noise_std == result.noise_std[0]  # carried by the calibration
 
 
 def test_the_cli_fits_a_one_joint_recording_with_a_known_com(

@@ -306,13 +306,18 @@ def test_back_emf_is_stall_torque_over_no_load_speed():
 def test_save_load_round_trip(tmp_path):
     cals = {
         "joint1": ServoCalibration(gain=2.4, friction=0.05),
-        "joint2": ServoCalibration(gain=1.65, offset=0.01, direction=-1),
+        "joint2": ServoCalibration(
+            gain=1.65, offset=0.01, direction=-1, noise_std=0.004
+        ),
     }
     path = tmp_path / "cal.json"
     save_calibration(path, cals)
     document = json.loads(path.read_text())
     assert document["format"] == "skyscale-servo-calibration"
-    assert document["version"] == 2
+    assert document["version"] == 3
+    # the noise the calibration measured travels with it; unknown, it is left out
+    assert document["joints"]["joint2"]["noise_std"] == 0.004
+    assert "noise_std" not in document["joints"]["joint1"]
     assert load_calibration(path) == cals
     assert load_calibration(str(path)) == cals
 
@@ -337,9 +342,9 @@ def _write(path, document):
 
 def test_load_rejects_bad_files(tmp_path):
     good = {"format": "skyscale-servo-calibration", "version": 1, "joints": {}}
-    with pytest.raises(InvalidInput, match=r"version.*3") as info:
-        load_calibration(_write(tmp_path / "v3.json", {**good, "version": 3}))
-    assert info.value.value == 3
+    with pytest.raises(InvalidInput, match=r"version.*4") as info:
+        load_calibration(_write(tmp_path / "v4.json", {**good, "version": 4}))
+    assert info.value.value == 4
     with pytest.raises(InvalidInput, match="other-format"):
         load_calibration(
             _write(tmp_path / "f.json", {**good, "format": "other-format"})

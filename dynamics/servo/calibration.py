@@ -16,10 +16,10 @@ from dynamics.exceptions import InvalidInput
 from .spec import _finite, _out
 
 _FILE_FORMAT = "skyscale-servo-calibration"
-#: Version written (2 marks files that may hold ``damping``); version 1 reads
-#: too, with or without ``coulomb``.
-_FILE_VERSION = 2
-_READ_VERSIONS = (1, 2)
+#: Version written (3 marks files that may hold ``noise_std``, 2 ``damping``);
+#: versions 1 and 2 read too.
+_FILE_VERSION = 3
+_READ_VERSIONS = (1, 2, 3)
 _REAL_TYPES = (int, float, np.integer, np.floating)
 
 
@@ -59,6 +59,9 @@ class ServoCalibration:
             given duty falls with speed (back-EMF), so a joint turning at v
             delivers ``damping·v`` less than its reading says
             (``gain ·`` :attr:`ServoSpec.back_emf`, from the datasheet).
+        noise_std: The white noise of the calibrated reading [N·m], as the
+            calibration measured it (``None``: not known); the estimators'
+            default noise for this joint.
     """
 
     gain: float = 1.0
@@ -67,6 +70,7 @@ class ServoCalibration:
     direction: int = 1
     coulomb: float = 0.0
     damping: float = 0.0
+    noise_std: float | None = None
 
     def __post_init__(self) -> None:
         # Normalised to plain floats/ints so to_dict() is always JSON-ready.
@@ -81,6 +85,9 @@ class ServoCalibration:
         object.__setattr__(self, "coulomb", coulomb)
         damping = _real("damping", self.damping, non_negative=True)
         object.__setattr__(self, "damping", damping)
+        if self.noise_std is not None:
+            noise = _real("noise_std", self.noise_std, positive=True)
+            object.__setattr__(self, "noise_std", noise)
 
     def apply(self, torque_reading):
         """Joint torque in [N·m] = direction·gain·reading + offset.
@@ -118,8 +125,11 @@ class ServoCalibration:
         return _out((arr - self.offset) / (self.direction * self.gain), scalar)
 
     def to_dict(self) -> dict[str, float | int]:
-        """Return the fields as a JSON-ready dict."""
-        return asdict(self)
+        """Return the fields as a JSON-ready dict (``noise_std`` only if known)."""
+        out = asdict(self)
+        if out["noise_std"] is None:
+            del out["noise_std"]
+        return out
 
     @classmethod
     def from_dict(cls, d: Mapping[str, object]) -> ServoCalibration:
