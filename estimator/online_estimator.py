@@ -11,6 +11,7 @@ the function's.
 from __future__ import annotations
 
 import weakref
+from dataclasses import replace
 
 import numpy as np
 
@@ -93,7 +94,12 @@ class OnlineEstimator:
         **tuning: Fields of :class:`OnlineTuning`.
 
     Bad data never raises: it is flagged, counted and named in the
-    estimate's ``events``, and the estimate is left as it was.
+    estimate's ``events``, and the estimate is left as it was. Once an
+    estimate has been valid it is never NaN where it was known: where the
+    step leaves a component undetermined again (a detected change resets
+    the filter) it holds its last finite value with ``valid=False`` and
+    ``"held"`` in ``events`` (the exported FMU's outputs hold alike); a
+    component never determined (not identifiable) stays NaN.
 
     Each :class:`PayloadEstimate` has ``t`` = the last processed sample's
     time [s], ``n_samples`` = samples used, ``n_rejected`` = gated plus
@@ -178,6 +184,7 @@ class OnlineEstimator:
         self._state[:] = initial_state(self._params, self._nq)
         self._input[:] = np.nan  # a flagged step reports the state as it is
         self._evaluate()
+        self._held: np.ndarray | None = None  # (m, c, σm, σc) once valid
         self._last = self._estimate(self._output.tolist(), ())
 
     def update(self, t, q, tau, v=None, a=None, base=None) -> PayloadEstimate:
@@ -250,15 +257,41 @@ class OnlineEstimator:
         names = self._names.get(bits)
         if names is None:
             names = self._names[bits] = event_names(bits)
-        self._last = self._estimate(values, names)
+        self._last = self._hold(self._estimate(values, names))
         return self._last
+
+    def _hold(self, estimate: PayloadEstimate) -> PayloadEstimate:
+        """Once an estimate has been valid, never NaN again where it was
+        known: a component the step leaves undetermined (a change reset the
+        filter) holds its last finite value, and ``events`` says ``held``
+        (``valid`` is the step's). A component never determined (not
+        identifiable from the poses seen) stays NaN."""
+        values = np.r_[estimate.mass, estimate.com, estimate.mass_std, estimate.com_std]
+        if self._held is None:
+            if not estimate.valid:
+                return estimate
+            self._held = np.full(values.shape, np.nan)
+        finite = np.isfinite(values)
+        self._held[finite] = values[finite]
+        filled = ~finite & np.isfinite(self._held)
+        if not filled.any():
+            return estimate
+        values[filled] = self._held[filled]
+        return replace(
+            estimate,
+            mass=float(values[0]),
+            com=values[1:4],
+            mass_std=float(values[4]),
+            com_std=values[5:8],
+            events=(*estimate.events, "held"),
+        )
 
     def _reject(self, bit: int) -> PayloadEstimate:
         """A sample the function cannot be fed: run it as all-NaN, rename."""
         self._input[:] = np.nan
         self._evaluate()  # flags it: state unchanged but for n_flagged
         np.copyto(self._state, self._next)
-        self._last = self._estimate(self._output.tolist(), event_names(bit))
+        self._last = self._hold(self._estimate(self._output.tolist(), event_names(bit)))
         return self._last
 
     @staticmethod

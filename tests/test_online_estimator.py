@@ -999,3 +999,33 @@ def test_bad_configuration_raises(paper_arm):
         OnlineEstimator(paper_arm, valid_std=-1.0)
     with pytest.raises(TypeError):
         OnlineEstimator(paper_arm, no_such_knob=1.0)
+
+
+def test_once_valid_the_online_mass_is_never_nan(paper_arm):
+    # a grasp: the change detector resets the filter, whose mass is then
+    # undetermined until the poses pin it again; meanwhile it holds the last
+    # one, not valid, and says so (issue 13)
+    poses = np.radians([(45, 45), (30, 60), (60, 10)])
+    rng = np.random.default_rng(1)
+    est = OnlineEstimator(paper_arm, noise_std=2e-3)
+    out = []
+    for k in range(600):
+        q = poses[(k // 10) % 3]
+        payload = Payload(0.2 if k < 300 else 0.4, (0.01, 0.0, -0.02))
+        tau = paper_arm.joint_torques(q, payload=payload)
+        out.append(est.update(k * DT, q, tau + 2e-3 * rng.standard_normal(2)))
+    start = next(k for k, e in enumerate(out) if e.valid)
+    after = out[start:]
+    assert all(np.isfinite(e.mass) and np.isfinite(e.mass_std) for e in after)
+    held = [e for e in after if "held" in e.events]
+    # at the change the reset leaves components undetermined: held, and the
+    # estimate not valid (later a held centre of mass may sit beside a
+    # valid mass again)
+    assert held and not held[0].valid and "change" in held[0].events
+    # each centre-of-mass component, once determined, stays a number too
+    for axis in (0, 2):
+        known = [np.isfinite(e.com[axis]) for e in after]
+        assert all(known[known.index(True) :])
+    assert out[-1].valid and out[-1].mass == pytest.approx(0.4, rel=0.02)
+    # a component never determined (tool y: along the joint axes) stays NaN
+    assert np.isnan(out[-1].com[1])
