@@ -208,7 +208,24 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         None if args.servos is None else [s.strip() for s in args.servos.split(",")]
     )
     recordings = [_recording(path, args) for path in args.recordings]
-    result = calibrate(arm, recordings, servos=servos)
+    if args.window is not None:
+        start, stop = args.window
+        recordings = [r.between(start, stop) for r in recordings]
+    payloads = None
+    if args.masses is not None:
+        if len(args.masses) != len(recordings):
+            raise ValueError(
+                f"--masses: {len(args.masses)} masses for {len(recordings)} recordings"
+            )
+        payloads = list(args.masses)
+    result = calibrate(
+        arm,
+        recordings,
+        payloads,
+        servos=servos,
+        moving=args.moving,
+        transient=args.transient,
+    )
     for name, cal in result.calibrations.items():
         print(
             f"{name:<12} gain {cal.gain:.4f}  direction {cal.direction:+d}  "
@@ -223,6 +240,23 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 def _com(text: str) -> tuple[float, ...]:
     return _numbers(text, 3, "a centre of mass X,Y,Z [m, tool frame], e.g. 0,0,0")
+
+
+def _masses(text: str) -> tuple[float, ...]:
+    values = _numbers(text, None, "masses [kg], comma-separated, e.g. 0,0.138")
+    if any(not (v >= 0 and np.isfinite(v)) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: masses must be finite and ≥ 0")
+    return values
+
+
+def _window(text: str) -> tuple[float, float]:
+    try:
+        start, stop = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not START:STOP [s]") from None
+    if not stop > start:
+        raise argparse.ArgumentTypeError(f"{text!r}: STOP must be after START")
+    return start, stop
 
 
 def _add_com_option(parser: argparse.ArgumentParser) -> None:
@@ -446,6 +480,31 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: none, damping 0); also how a CSV or JSON log is read",
     )
     _add_log_options(cal, servos=False)
+    cal.add_argument(
+        "--masses",
+        type=_masses,
+        default=None,
+        help="each recording's payload mass [kg], comma-separated (default: "
+        "the recordings' truth['mass'])",
+    )
+    cal.add_argument(
+        "--window",
+        type=_window,
+        default=None,
+        help="use only START:STOP [s] of each recording",
+    )
+    cal.add_argument(
+        "--transient",
+        type=float,
+        default=1.0,
+        help="seconds left out after each load change within a recording (1.0)",
+    )
+    cal.add_argument(
+        "--moving",
+        action="store_true",
+        help="fit on the samples where the joints slide (Coulomb and viscous "
+        "friction): for runs that never hold still",
+    )
     cal.set_defaults(run=_cmd_calibrate)
 
     sim = sub.add_parser(

@@ -64,6 +64,37 @@ class CalibrationResult:
         return load_calibration(path)
 
 
+#: Seconds left out after each load change by default [s]: the simulated
+#: servos settle within 1 s of a grasp (the evaluation skips as much).
+TRANSIENT = 1.0
+
+
+def _cut_transients(recordings, payloads, transient: float):
+    """The recordings (and per-sample payloads) less ``transient`` seconds
+    after each change of the payload's mass within each."""
+    out_recs, out_loads = [], []
+    for recording, payload in zip(recordings, payloads, strict=True):
+        mass, _ = _payload_series(recording, payload)
+        changed = np.flatnonzero(np.diff(mass) != 0) + 1
+        keep = np.ones(len(recording), dtype=bool)
+        for k in changed:
+            keep &= ~(
+                (recording.t >= recording.t[k])
+                & (recording.t < recording.t[k] + transient)
+            )
+        if keep.all():
+            out_recs.append(recording)
+            out_loads.append(payload)
+            continue
+        out_recs.append(recording.select(keep))
+        per_sample = payload is not None and not isinstance(payload, Payload)
+        per_sample = per_sample and np.ndim(payload) == 1
+        out_loads.append(
+            np.asarray(payload, dtype=float)[keep] if per_sample else payload
+        )
+    return out_recs, out_loads
+
+
 def _payload_series(recording: Recording, payload) -> tuple[np.ndarray, np.ndarray]:
     n = len(recording)
     if payload is None:
@@ -142,8 +173,14 @@ def calibrate(
     servos: Sequence[ServoSpec | str] | None = None,
     *,
     moving: bool = False,
+    transient: float = TRANSIENT,
 ) -> CalibrationResult:
     """Fit each joint's gain, offset, direction and friction band.
+
+    The ``transient`` seconds after each load change (where the payloads
+    say the mass changed within a recording) are left out first: the
+    servos are still catching the new load there, and their readings would
+    widen the friction band and bias the fit.
 
     ``moving=True`` fits on the samples where the joints slide instead, with
     Coulomb and viscous friction (:func:`estimator.moving_calibration.
@@ -172,28 +209,31 @@ def calibrate(
 
     Args:
         arm: The arm model.
-        recordings: Runs whose payload is known; leave out the transients
-            after a change (:meth:`Recording.between`).
+        recordings: Runs whose payload is known.
         payloads: Per recording a Payload, a mass [kg] or a per-sample mass
             array (point mass at the tool frame), or None to use that
             recording's ``truth`` (``mass`` and optional ``com``).
         servos: The joints' servos, one per joint: :class:`ServoSpec` or a
             name (``"MX-28"``, ``"mx-106"``: :func:`dynamics.servo.servo_spec`);
             None: no back-EMF term (``damping`` 0).
+        transient: Seconds cut after each load change [s], ≥ 0.
 
     Returns:
         The calibrations with their in-sample and cross-validated errors.
     """
     if not recordings:
         raise NotEnoughData(2, 0, "no recordings")
+    payloads = [None] * len(recordings) if payloads is None else list(payloads)
+    if len(payloads) != len(recordings):
+        raise ValueError(f"{len(payloads)} payloads for {len(recordings)} recordings")
+    if not (np.isfinite(transient) and transient >= 0):
+        raise ValueError(f"transient {transient!r} must be ≥ 0 [s]")
+    recordings, payloads = _cut_transients(recordings, payloads, transient)
     if moving:  # the fitted viscous term holds the back-EMF too
         from .moving_calibration import calibrate_moving
 
         return calibrate_moving(arm, recordings, payloads)
     back_emf = _back_emf(arm, servos)
-    payloads = [None] * len(recordings) if payloads is None else list(payloads)
-    if len(payloads) != len(recordings):
-        raise ValueError(f"{len(payloads)} payloads for {len(recordings)} recordings")
     readings, models, poses, masses, runs, motions, speeds = ([] for _ in range(7))
     for i, (recording, payload) in enumerate(zip(recordings, payloads, strict=True)):
         usable = recording.select(~recording.saturated.any(axis=1))

@@ -187,3 +187,30 @@ def test_the_calibration_carries_its_noise_to_both_estimators(tmp_path):
     assert online.run(Recording(t=t, q=q, tau=tau))[-1].mass == pytest.approx(
         0.1, rel=0.05
     )
+
+
+@pytest.mark.slow  # three simulated runs
+def test_calibrate_cuts_the_transients_after_each_load_change():
+    # issue 13: uncut, the servos catching each new load widened the band
+    # from 0.009 to 0.128 N·m; cut by hand (2 s) or by calibrate itself alike
+    from cosim import Scenario, Stage, simulate
+    from dynamics import ArmModel
+    from estimator import calibrate
+
+    arm = ArmModel.from_urdf()
+    runs = []
+    for i, pose in enumerate([(0, 90), (90, 0), (45, 45)]):
+        stages = tuple(
+            Stage(f"{m} kg", 4.0, pose, payload_mass=m) for m in (0.0, 0.138, 0.36)
+        )
+        runs.append(simulate(Scenario(f"cal{i}", stages), arm, seed=100 + i))
+    servos = ["MX-28", "AX-18A"]
+    uncut = calibrate(arm, runs, servos=servos, transient=0.0)
+    cut = calibrate(arm, runs, servos=servos)  # the default: 1 s
+    by_hand = calibrate(arm, runs, servos=servos, transient=2.0)
+    for joint in arm.joint_names:
+        band = cut.calibrations[joint].friction
+        assert uncut.calibrations[joint].friction > 2 * band
+        assert band == pytest.approx(by_hand.calibrations[joint].friction, rel=0.3)
+    with pytest.raises(ValueError, match="transient"):
+        calibrate(arm, runs, transient=-1.0)

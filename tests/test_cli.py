@@ -11,7 +11,7 @@ from estimator_data import static_recording
 
 from cosim.cli import main
 from dynamics import AX18A, MX28, Payload, example_robot_data_urdf
-from estimator import CalibrationResult
+from estimator import CalibrationResult, Recording
 
 
 def test_model_prints_the_paper_table(capsys, paper_arm):
@@ -117,3 +117,24 @@ def test_calibrate_with_servos_writes_their_back_emf(tmp_path, capsys, paper_arm
 def test_fit_of_a_missing_file_exits_2(capsys, tmp_path):
     assert main(["fit", str(tmp_path / "none.npz")]) == 2
     assert "none.npz" in capsys.readouterr().err
+
+
+def test_calibrate_takes_the_masses_and_a_window(tmp_path, capsys, paper_arm):
+    # recordings without truth: the masses given on the command line
+    poses = [(0, 90), (45, 45), (90, 0)]
+    paths = []
+    for i, mass in enumerate((0.0, 0.273)):
+        rec = static_recording(paper_arm, poses, Payload(mass))
+        bare = Recording(t=rec.t, q=rec.q, tau=rec.tau)
+        bare.save(tmp_path / f"bare{i}.npz")
+        paths.append(str(tmp_path / f"bare{i}.npz"))
+    cal = tmp_path / "cal.json"
+    argv = ["calibrate", *paths, "-o", str(cal), "--masses", "0,0.273"]
+    assert main([*argv, "--window", f"0:{rec.t[-1] + 1}"]) == 0
+    assert "gain 1.0000" in capsys.readouterr().out
+    assert main(argv[:-1] + ["0"]) == 2  # one mass for two recordings
+    assert "--masses: 1 masses for 2 recordings" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as err:  # argparse's own usage error
+        main([*argv, "--window", "5:1"])
+    assert err.value.code == 2
+    assert "STOP must be after START" in capsys.readouterr().err
