@@ -14,6 +14,7 @@ runs and writes tables and figures (:mod:`cosim.demo`).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -117,6 +118,35 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("skyscale")
+    except PackageNotFoundError:  # run from a checkout that is not installed
+        return "unknown (not installed)"
+
+
+def estimate_fields(estimate) -> dict:
+    """A :class:`PayloadEstimate` as plain fields with their units in the
+    names (``skyscale fit --json``/``--csv``); NaN (not identifiable) is
+    ``None``."""
+
+    def number(x):
+        x = float(x)
+        return x if np.isfinite(x) else None
+
+    out = {"mass_kg": number(estimate.mass), "mass_std_kg": number(estimate.mass_std)}
+    for axis, c, s in zip("xyz", estimate.com, estimate.com_std, strict=True):
+        out[f"com_{axis}_m"] = number(c)
+        out[f"com_{axis}_std_m"] = number(s)
+    out["valid"] = bool(estimate.valid)
+    out["n_samples"] = int(estimate.n_samples)
+    out["n_rejected"] = int(estimate.n_rejected)
+    out["residual_rms_Nm"] = number(estimate.residual_rms)
+    return out
+
+
 def estimate_report(estimate) -> str:
     """The text ``skyscale fit`` prints for a :class:`PayloadEstimate`."""
     rows = [("mass [kg]", estimate.mass, estimate.mass_std)]
@@ -149,8 +179,23 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     estimator = BatchEstimator(
         arm, calibration, noise_std=args.noise_std, loss=args.loss, com=args.com
     )
-    print(estimate_report(estimator.fit(_recording(args.recording, args))))
-    return 0
+    recording = _recording(args.recording, args)
+    if args.start is not None or args.stop is not None:
+        start = -np.inf if args.start is None else args.start
+        stop = np.inf if args.stop is None else args.stop
+        recording = recording.between(start, stop)
+        if len(recording) == 0:
+            raise ValueError(f"--start/--stop: no samples in [{start}, {stop}) s")
+    estimate = estimator.fit(recording)
+    fields = estimate_fields(estimate)
+    if args.json:
+        print(json.dumps(fields, indent=2))
+    elif args.csv:
+        print(",".join(fields))
+        print(",".join("" if v is None else str(v) for v in fields.values()))
+    else:
+        print(estimate_report(estimate))
+    return 0 if estimate.valid else 1  # a script must not fly an invalid one
 
 
 #: What a ``--columns`` file may hold (estimator.read_log's arguments).
@@ -426,6 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--debug", action="store_true", help="show the traceback of an error"
     )
+    parser.add_argument("--version", action="version", version=f"skyscale {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     model = sub.add_parser("model", help="summarise an arm and its static torques")
     _add_arm_options(model)
@@ -457,9 +503,21 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="torque noise [N·m] (default: learnt from the residuals)",
     )
-    fit.add_argument("--loss", choices=("l2", "huber"), default="l2")
+    fit.add_argument(
+        "--loss",
+        choices=("l2", "huber"),
+        default="l2",
+        help="l2: least squares; huber: outliers (a bump, a bad read) "
+        "down-weighted past 1.345 σ (default l2). Exit status 1 if the "
+        "estimate is not valid",
+    )
     _add_com_option(fit)
     _add_log_options(fit)
+    fit.add_argument("--start", type=float, default=None, help="from t ≥ START [s]")
+    fit.add_argument("--stop", type=float, default=None, help="to t < STOP [s]")
+    out = fit.add_mutually_exclusive_group()
+    out.add_argument("--json", action="store_true", help="print the estimate as JSON")
+    out.add_argument("--csv", action="store_true", help="print a CSV header and row")
     fit.set_defaults(run=_cmd_fit)
 
     cal = sub.add_parser("calibrate", help="fit servo calibrations from known payloads")

@@ -88,7 +88,7 @@ class ArmSystem(LeafSystem):
         self._base = None
         self._uav = self.DeclareVectorInputPort("uav", len(coupling.output_names))
         self._estimate = (
-            None if kept is None else self.DeclareVectorInputPort("estimate", 10)
+            None if kept is None else self.DeclareVectorInputPort("estimate", 11)
         )
         sizes = dict(zip(READ_PORTS, (2, *(arm.nq,) * 4, 13), strict=True))
         self._states = {}
@@ -136,7 +136,9 @@ class ArmSystem(LeafSystem):
             return
         if self._pending:  # the estimator has answered the step's read
             e = self._estimate.Eval(context)
-            self.kept.keep(e[0], e[1], e[2:5], e[5:8], bool(e[8]), bool(e[9]))
+            self.kept.keep(
+                e[0], e[1], e[2:5], e[5:8], bool(e[8]), bool(e[9]), bool(e[10])
+            )
             self._pending = False
         inputs = self.link.after_step(*self._stepped)
         self._stepped = None

@@ -19,8 +19,8 @@ that :func:`~cosim.fmu.export_fmu` exports, with ports ``q``, ``tau``,
 ``v``, ``a``, ``base`` (13: quaternion x, y, z, w; ω and α in the mount
 frame; the acceleration in the world frame, gravity excluded) and
 ``estimate`` (mass [kg], mass_std, com (3) [m, tool frame], com_std (3),
-valid, settled), ``mount_wrench`` (6) and ``total`` (mass, CoM (3) in the
-mount frame).
+valid, settled, the mass determined at this step: not held),
+``mount_wrench`` (6) and ``total`` (mass, CoM (3) in the mount frame).
 """
 
 from __future__ import annotations
@@ -181,6 +181,7 @@ class EstimatorSystem(FmuSystem):
                 *_names("com_std", 3),
                 "valid",
                 "settled",
+                "identifiable[1]",
             ],
             "mount_wrench": _names("mount_wrench", 6),
             "total": ["total_mass", *_names("total_com", 3)],

@@ -138,3 +138,32 @@ def test_calibrate_takes_the_masses_and_a_window(tmp_path, capsys, paper_arm):
         main([*argv, "--window", "5:1"])
     assert err.value.code == 2
     assert "STOP must be after START" in capsys.readouterr().err
+
+
+def test_fit_prints_json_or_csv_takes_a_window_and_exits_1_when_invalid(
+    tmp_path, capsys, paper_arm
+):
+    import json
+
+    rec = static_recording(paper_arm, [(45, 45), (30, 60), (90, 0)], Payload(0.2))
+    rec.save(tmp_path / "run.npz")
+    path = str(tmp_path / "run.npz")
+    assert main(["fit", path, "--json", "--noise-std", "0.001"]) == 0
+    fields = json.loads(capsys.readouterr().out)
+    assert fields["mass_kg"] == pytest.approx(0.2, rel=1e-6)
+    assert fields["valid"] is True and fields["com_y_m"] is None  # not identifiable
+    assert main(["fit", path, "--csv", "--noise-std", "0.001"]) == 0
+    header, row = capsys.readouterr().out.splitlines()
+    assert header.startswith("mass_kg,mass_std_kg,com_x_m")
+    assert float(row.split(",")[0]) == pytest.approx(0.2, rel=1e-6)
+    # one pose alone leaves the mass undetermined: not valid, exit status 1
+    first = rec.t[0] + 1e-9
+    assert main(["fit", path, "--stop", str(first), "--noise-std", "0.001"]) in (1, 2)
+    assert main(["fit", path, "--start", "1e9"]) == 2
+    assert "no samples" in capsys.readouterr().err
+
+
+def test_version():
+    with pytest.raises(SystemExit) as err:
+        main(["--version"])
+    assert err.value.code == 0

@@ -42,5 +42,5 @@ def test_the_estimate_fed_forward_cuts_the_sag_after_a_grasp(runs):
 def test_the_loop_estimated_the_payload(runs):
     estimates = runs["estimate"].result.estimates
     t = runs["estimate"].result.recording.t
-    held = (t > 4.0) & (estimates["mass_std"] < 0.02)
+    held = (t > 4.0) & (estimates["valid"] > 0.5)
     assert np.median(estimates["mass"][held]) == pytest.approx(PAYLOAD, abs=0.02)

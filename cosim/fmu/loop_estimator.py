@@ -13,9 +13,9 @@ Both keep every read's estimate (:meth:`arrays`), and :meth:`payload` is the
 payload to feed forward (its centre of mass the estimate where determined,
 the grasp point where not), by one of two rules:
 
-* ``"estimate"``: the last estimate whose mass is determined with a std below
-  the estimator's ``valid_std`` (its own test of a good sample), held
-  between such samples;
+* ``"estimate"``: the last estimate whose mass the step determined (not a
+  value held over a reset) with a std below the estimator's ``valid_std``
+  (its own test of a good sample), held between such samples;
 * ``"valid"``: the last estimate while the ``valid`` flag is up, which
   adds the flag's hysteresis (``valid_count`` good samples in a row, and
   down again at a detected change): after a grasp it comes 0.5 s later
@@ -71,12 +71,16 @@ class Kept:
         self.valid_std = valid_std
         self.fed = {"estimate": Payload(0.0), "valid": Payload(0.0)}
 
-    def keep(self, mass, mass_std, com, com_std, valid, settled) -> None:
+    def keep(
+        self, mass, mass_std, com, com_std, valid, settled, determined=True
+    ) -> None:
+        """Keep one read's estimate; ``determined``: the step determined the
+        mass at this read (not a value held over a reset)."""
         for name, value in zip(
             FIELDS, (mass, mass_std, com, com_std, valid, settled), strict=True
         ):
             self.rows[name].append(value)
-        if not (math.isfinite(mass) and mass_std < self.valid_std):
+        if not (determined and math.isfinite(mass) and mass_std < self.valid_std):
             return
         centre = np.where(np.isfinite(com), com, 0.0)  # not determined: grasp
         payload = Payload(max(mass, 0.0), com=centre)
@@ -110,7 +114,8 @@ class PythonLoopEstimator(Kept):
     def update(self, reads) -> None:
         """The last sample of ``reads`` (a Recording): saturated ones flagged."""
         e = self.estimator.update_from(reads, len(reads) - 1)
-        self.keep(e.mass, e.mass_std, e.com, e.com_std, e.valid, e.settled)
+        determined = bool(e.identifiable[0])  # a held value is not news
+        self.keep(e.mass, e.mass_std, e.com, e.com_std, e.valid, e.settled, determined)
 
     def close(self) -> None:
         """Nothing to free."""
@@ -146,7 +151,7 @@ class FmuLoopEstimator(Kept):
         outs += [*(f"com_std[{j}]" for j in (1, 2, 3))]
         self.write = self.slave.writer(names)
         self.read = self.slave.reader(outs)
-        self.flags = self.slave.reader(["valid", "settled"])
+        self.flags = self.slave.reader(["valid", "settled", "identifiable[1]"])
         self._last_t: float | None = None
 
     def update(self, reads) -> None:
@@ -157,8 +162,16 @@ class FmuLoopEstimator(Kept):
         self.slave.step(t, h)
         self._last_t = t
         out = self.read()
-        valid, settled = self.flags()
-        self.keep(out[0], out[1], out[2:5], out[5:8], bool(valid), bool(settled))
+        valid, settled, determined = self.flags()
+        self.keep(
+            out[0],
+            out[1],
+            out[2:5],
+            out[5:8],
+            bool(valid),
+            bool(settled),
+            bool(determined),
+        )
 
     def close(self) -> None:
         """Free the FMU and its folder."""
