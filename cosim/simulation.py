@@ -5,6 +5,7 @@ from __future__ import annotations
 import bisect
 from collections import deque
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -402,7 +403,7 @@ class ArmSimulation:
             "stuck": np.reshape(rows["stuck"], (n, nq)).astype(float),
             "stage": stage_of.astype(float),
         }
-        return _bus_recording(
+        recording = _bus_recording(
             self.specs,
             self.servos[0].voltage,
             self.read_times[:n],
@@ -412,3 +413,4 @@ class ArmSimulation:
             np.reshape(rows["base"], (n, 13)),
             truth,
         )
+        return replace(recording, arm=self.arm.identity)  # it knows its arm

@@ -82,6 +82,7 @@ class ArmModel:
         self._a = np.zeros(model.nv)
         self._zero = frozen(np.zeros(n))
         self._twin = None
+        self._identity: dict | None = None
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -140,6 +141,39 @@ class ArmModel:
     def upper_limits(self) -> np.ndarray:
         """Upper joint limits from the URDF [rad or m]."""
         return self.chain.upper
+
+    @property
+    def identity(self) -> dict[str, object]:
+        """What a recording keeps of the arm it was made on: the URDF's robot
+        ``name``, the ``joints`` in order and a ``fingerprint`` (12 hex digits)
+        of the arm's geometry and inertia: each joint's type, axis and
+        placement, each body's inertia, the tool frame (rounded to 1e-9; not
+        the armature, which is the servos')."""
+        if self._identity is None:
+            import hashlib
+
+            model, digest = self.model, hashlib.sha256()
+            digest.update("|".join(self.joint_names).encode())
+            numbers = []
+            for i in range(1, model.njoints):
+                joint = model.joints[i]
+                digest.update(joint.shortname().encode())
+                axis = getattr(joint.extract(), "axis", None)
+                if axis is not None:  # unaligned revolute and prismatic joints
+                    numbers.append(np.asarray(axis, dtype=float))
+                numbers.append(model.jointPlacements[i].homogeneous.ravel())
+                numbers.append(model.inertias[i].toDynamicParameters())
+            numbers.append(
+                model.frames[self.tool_frame_id].placement.homogeneous.ravel()
+            )
+            values = np.round(np.concatenate([np.ravel(x) for x in numbers]), 9) + 0.0
+            digest.update(values.tobytes())
+            self._identity = {
+                "name": self.chain.robot_name,
+                "joints": tuple(self.joint_names),
+                "fingerprint": digest.hexdigest()[:12],
+            }
+        return dict(self._identity)
 
     def __repr__(self) -> str:
         return (

@@ -22,7 +22,7 @@ from .payload_model import (
     regression_data,
 )
 from .point_mass_solver import point_mass_solver, solve_point_mass
-from .recording import Recording
+from .recording import Recording, check_arm
 from .segments import (
     friction_segments,
     gls_chi2,
@@ -175,9 +175,11 @@ class BatchEstimator:
         left out and counted in ``n_rejected``.
 
         Raises:
+            ArmMismatch: The recording was made on an arm of other joints.
             BadShape: The recording has another number of joints.
             NotEnoughData: Fewer usable samples than parameters to fit.
         """
+        check_arm(recording, self.arm)
         usable = ~recording.saturated.any(axis=1)
         n_params = 4 + (2 * self.arm.nq if self.fit_calibration else 0)
         needed = max(2, -(-n_params // self.arm.nq))

@@ -19,7 +19,7 @@ from dynamics.servo import (
 
 from .exceptions import NotEnoughData
 from .payload_model import point_mass_parameters, regression_data
-from .recording import Recording
+from .recording import Recording, check_arm
 from .segments import pose_groups, segment_rows, static_segments, within_variance
 
 #: Quantile of |residual| taken as the friction band's half-width: the band
@@ -228,6 +228,8 @@ def calibrate(
         raise ValueError(f"{len(payloads)} payloads for {len(recordings)} recordings")
     if not (np.isfinite(transient) and transient >= 0):
         raise ValueError(f"transient {transient!r} must be ≥ 0 [s]")
+    for recording in recordings:
+        check_arm(recording, arm)
     recordings, payloads = _cut_transients(recordings, payloads, transient)
     if moving:  # the fitted viscous term holds the back-EMF too
         from .moving_calibration import calibrate_moving

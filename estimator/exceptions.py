@@ -90,3 +90,7 @@ class LogError(EstimatorError, ValueError):
         self.column = column
         self.reason = reason
         super().__init__(f"{self.path}: {column}: {reason}")
+
+
+class ArmMismatch(EstimatorError, ValueError):
+    """A recording of one arm handed to an estimator of another (both named)."""

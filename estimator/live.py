@@ -124,6 +124,8 @@ def run_live(
     except KeyboardInterrupt:
         pass
     recording = _log(bus, samples, start)
+    if recording is not None:
+        recording = replace(recording, arm=arm.identity)  # it knows its arm
     if log is not None and recording is not None:
         recording.save(log)
     return LiveRun(estimates, samples, recording)

@@ -30,7 +30,7 @@ from .online_layout import (
 from .online_step import build_step_function
 from .online_tuning import OnlineTuning, step_parameters
 from .payload_estimate import PayloadEstimate
-from .recording import HOVER_VECTOR
+from .recording import HOVER_VECTOR, check_arm
 
 _FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -213,6 +213,7 @@ class OnlineEstimator:
 
         Samples the recording marks ``saturated`` are flagged "saturated".
         """
+        check_arm(recording, self.arm)
         if recording.nq != self._nq:
             raise BadShape("recording.q", recording.q.shape, f"(N, {self._nq})")
         bases = recording.base_vectors()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,7 +13,7 @@ from dynamics import BaseMotion
 from dynamics.base_motion import BASE_SIZE, QUATERNION_NORM_TOLERANCE
 from dynamics.servo import ServoSpec, servo_specs
 
-from .exceptions import BadSample, BadShape
+from .exceptions import ArmMismatch, BadSample, BadShape
 from .motion import motion_direction
 from .recording_file import load_recording, save_recording
 from .servo_readings import TORQUE_FIELDS, decode_readings
@@ -44,6 +45,35 @@ def _matrix(name: str, value, n: int, width: int | None) -> np.ndarray:
     return arr
 
 
+def check_arm(recording, arm) -> None:
+    """Refuse a recording made on an arm of other joints than ``arm``'s (both
+    named); warn where the joints match but the model differs (its
+    :attr:`~dynamics.ArmModel.identity` fingerprint: another URDF, a link's
+    mass changed). A recording that does not say its arm passes.
+
+    Raises:
+        ArmMismatch: The joints differ.
+    """
+    made_on = getattr(recording, "arm", None)
+    if made_on is None:
+        return
+    this = arm.identity
+    if tuple(made_on["joints"]) != tuple(this["joints"]):
+        raise ArmMismatch(
+            f"the recording was made on {made_on['name']!r} (joints "
+            f"{', '.join(made_on['joints'])}), not on {this['name']!r} (joints "
+            f"{', '.join(this['joints'])}): give the arm it was recorded on"
+        )
+    if made_on["fingerprint"] and made_on["fingerprint"] != this["fingerprint"]:
+        warnings.warn(
+            f"the recording was made on {made_on['name']!r} (model "
+            f"{made_on['fingerprint']}); this is {this['name']!r} (model "
+            f"{this['fingerprint']}): the same joints, another geometry or "
+            "inertia",
+            stacklevel=3,
+        )
+
+
 @dataclass(frozen=True, eq=False)
 class Recording:
     """Samples of one run, in SI units, one row per sample.
@@ -67,6 +97,10 @@ class Recording:
         last_motion: (N, nq) sign of each joint's last motion (−1, 0, +1);
             by default worked out from ``q`` in order. Kept when samples are
             selected, so a selection still knows how the arm came to its pose.
+        arm: The arm it was made on, if known: :attr:`dynamics.ArmModel.identity`
+            (``name``, ``joints``, ``fingerprint``); the estimators refuse a
+            recording of other joints and warn of another fingerprint
+            (:func:`check_arm`).
 
     Raises:
         BadShape: A field of the wrong shape.
@@ -84,6 +118,7 @@ class Recording:
     raw: Mapping[str, np.ndarray] = field(default_factory=dict)
     saturated: np.ndarray | None = None
     last_motion: np.ndarray | None = None
+    arm: Mapping[str, object] | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -125,6 +160,15 @@ class Recording:
                 raise BadShape("last_motion", motion.shape, f"({n}, {nq}) of −1, 0, 1")
         motion.flags.writeable = False
         set_(self, "last_motion", motion)
+        if self.arm is not None:
+            arm = {
+                "name": str(self.arm.get("name", "")),
+                "joints": tuple(str(j) for j in self.arm.get("joints", ())),
+                "fingerprint": str(self.arm.get("fingerprint", "")),
+            }
+            if len(arm["joints"]) != nq:
+                raise BadShape("arm.joints", (len(arm["joints"]),), f"({nq},)")
+            set_(self, "arm", arm)
 
     @staticmethod
     def _base_array(base, n: int) -> np.ndarray | None:
@@ -187,6 +231,7 @@ class Recording:
             raw=self._raw_at(pick),
             saturated=self.saturated[pick],
             last_motion=self.last_motion[pick],
+            arm=self.arm,
         )
 
     def _raw_at(self, pick) -> dict:

@@ -21,6 +21,9 @@ array              shape        meaning
 ``raw_<key>``      (N, ...)     optional raw readings (ticks, registers)
 ``dropped_*``      (K,)         optional: index, field, reason of the samples
                                 the decoder dropped
+``arm_name``,      (), (nq,),   optional: the arm it was made on (URDF robot
+``arm_joints``,    ()           name, joint names, model fingerprint:
+``arm_fingerprint``             ``ArmModel.identity``)
 ``format``         ()           ``"skyscale-recording-1"`` (written by
                                 :func:`save_recording`; may be left out)
 =================  ===========  =============================================
@@ -46,6 +49,7 @@ from .exceptions import BadSample, BadShape, RecordingFileError
 FORMAT = "skyscale-recording-1"
 _REQUIRED = ("t", "q", "tau")
 _OPTIONAL = ("v", "a", "base", "saturated", "last_motion", "format")
+_ARM = ("arm_name", "arm_joints", "arm_fingerprint")
 _DROPPED = ("dropped_index", "dropped_field", "dropped_reason")
 _PREFIXES = ("truth_", "raw_")
 _ZIP_MAGIC = b"PK\x03\x04"
@@ -72,6 +76,10 @@ def save_recording(recording, path: str | Path) -> None:
             arrays[name] = getattr(recording, name)
     for key, value in (recording.truth or {}).items():
         arrays[f"truth_{key}"] = value
+    if recording.arm is not None:
+        arrays["arm_name"] = np.array(recording.arm["name"])
+        arrays["arm_joints"] = np.array(recording.arm["joints"], dtype=str)
+        arrays["arm_fingerprint"] = np.array(recording.arm["fingerprint"])
     for key, value in recording.raw.items():
         if key == "dropped":  # object rows: np.load refuses pickles
             rows = np.asarray(value, dtype=object).reshape(-1, 3)
@@ -130,7 +138,8 @@ def read_arrays(path: str | Path) -> dict[str, np.ndarray]:
     unknown = sorted(
         k
         for k in fields
-        if k not in _REQUIRED + _OPTIONAL + _DROPPED and not k.startswith(_PREFIXES)
+        if k not in _REQUIRED + _OPTIONAL + _DROPPED + _ARM
+        and not k.startswith(_PREFIXES)
     )
     if unknown:
         known = ", ".join(_REQUIRED + _OPTIONAL) + ", truth_*, raw_*, dropped_*"
@@ -169,6 +178,16 @@ def load_recording(cls, path: str | Path):
                 f"together, one entry each per dropped sample ({exc})"
             )
             raise RecordingFileError(path, reason) from exc
+    arm = None
+    if any(k in fields for k in _ARM):
+        if not all(k in fields for k in _ARM):
+            reason = "arm_name, arm_joints and arm_fingerprint must come together"
+            raise RecordingFileError(path, reason)
+        arm = {
+            "name": str(fields["arm_name"]),
+            "joints": tuple(np.atleast_1d(fields["arm_joints"]).astype(str).tolist()),
+            "fingerprint": str(fields["arm_fingerprint"]),
+        }
     try:
         return cls(
             t=fields["t"],
@@ -181,6 +200,7 @@ def load_recording(cls, path: str | Path):
             raw=raw,
             saturated=fields.get("saturated"),
             last_motion=fields.get("last_motion"),
+            arm=arm,
         )
     except (BadShape, BadSample) as exc:
         raise RecordingFileError(path, str(exc)) from exc
