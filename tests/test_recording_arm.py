@@ -46,10 +46,11 @@ def test_another_arms_recording_is_refused_with_both_names(paper_arm):
 
 
 def test_same_joints_another_model_is_said(tmp_path, paper_arm):
+    # link1 100 g heavier (the mount's own mass would not count: the UAV's)
     heavier = (
         urdf_path("paper_arm.urdf")
         .read_text()
-        .replace('<mass value="0.', '<mass value="1.', 1)
+        .replace('<mass value="0.0657955"/>', '<mass value="0.1657955"/>')
     )
     other = ArmModel.from_urdf_string(heavier)
     assert other.identity["fingerprint"] != paper_arm.identity["fingerprint"]
