@@ -114,6 +114,16 @@ def _cmd_model(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
+        angles = np.radians(pose)
+        for name, x, lo, hi in zip(
+            arm.joint_names, angles, arm.lower_limits, arm.upper_limits, strict=True
+        ):
+            if not lo - 1e-9 <= x <= hi + 1e-9:
+                raise ValueError(
+                    f"--pose {','.join(f'{p:g}' for p in pose)}: {name} at "
+                    f"{np.degrees(x):g}° is outside its limits "
+                    f"[{np.degrees(lo):g}°, {np.degrees(hi):g}°] (the URDF's)"
+                )
     print(model_report(arm, poses, args.payload))
     return 0
 

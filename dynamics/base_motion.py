@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -183,6 +184,13 @@ class BaseMotion:
         force = as_vector("specific_force", specific_force, 3)
         r = as_vector("imu_position", imu_position, 3)
         a_imu = rot @ force + GRAVITY_WORLD
+        if (rot @ force)[2] < -0.5 * GRAVITY:
+            warnings.warn(
+                f"specific force {force.tolist()} m/s² points down in the world: "
+                "an accelerometer at rest reads +9.81 m/s² up; is its sign "
+                "flipped (acceleration given instead of specific force)?",
+                stacklevel=2,
+            )
         lever = np.cross(alpha, r) + np.cross(omega, np.cross(omega, r))
         return cls(quat, omega, alpha, a_imu - rot @ lever)
 

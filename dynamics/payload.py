@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,13 +101,28 @@ class RigidInertia:
         return pin.Inertia(self.mass, self.com, self.inertia).toDynamicParameters()
 
 
+#: Above this a payload is implausible for a UAV's gripper [kg]: said, not
+#: refused (a typo in grams, a test rig).
+PLAUSIBLE_PAYLOAD = 20.0
+
+
 @dataclass(frozen=True, eq=False)
 class Payload(RigidInertia):
     """The object held by the gripper.
 
     Args:
-        mass: Payload mass [kg], ≥ 0.
+        mass: Payload mass [kg], ≥ 0 (above :data:`PLAUSIBLE_PAYLOAD` a
+            warning names it).
         com: Payload centre of mass in the tool frame [m].
         inertia: Inertia about the centre of mass, tool-frame axes [kg·m²];
             ``None`` for a point mass.
     """
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.mass > PLAUSIBLE_PAYLOAD:
+            warnings.warn(
+                f"payload mass {self.mass} kg is implausible for a UAV's gripper "
+                f"(> {PLAUSIBLE_PAYLOAD} kg): grams given as kilograms?",
+                stacklevel=3,
+            )

@@ -53,8 +53,12 @@ def as_scalar(name: str, value: object, *, minimum: float | None = None) -> floa
     """Return ``value`` as a finite float, optionally at least ``minimum``.
 
     Raises:
-        InvalidInput: Not a real number, NaN/inf, or below ``minimum``.
+        InvalidInput: Not a real number (text such as ``"0.2"`` included: a
+            number read from a file or a command line must be converted
+            where it is read), NaN/inf, or below ``minimum``.
     """
+    if isinstance(value, str | bytes):
+        raise InvalidInput(name, value, "is text, not a number")
     try:
         x = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError) as exc:

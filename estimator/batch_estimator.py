@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -10,7 +11,7 @@ from dynamics import ArmModel
 from dynamics.servo import ServoCalibration
 
 from .batch_noise import Noise, held_variance, variance_floor, white_variance
-from .exceptions import NotEnoughData
+from .exceptions import BadShape, NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
     calibration_list,
@@ -159,6 +160,27 @@ class BatchEstimator:
         self._fixed = np.r_[False, bounds[:, 0] == bounds[:, 1]]
         self._solver = None
 
+    def _within_limits(self, recording) -> np.ndarray:
+        """Samples whose angles are within the URDF's joint limits; the others
+        are left out (as saturated ones are) and a warning names how many,
+        the first, and whether the angles look like degrees."""
+        lo, hi = self.arm.lower_limits - 1e-6, self.arm.upper_limits + 1e-6
+        inside = ((recording.q >= lo) & (recording.q <= hi)).all(axis=1)
+        if not inside.all():
+            k = int(np.flatnonzero(~inside)[0])
+            hint = (
+                " (they look like degrees: a recording holds radians)"
+                if np.abs(recording.q).max() > 2 * np.pi
+                else ""
+            )
+            warnings.warn(
+                f"{int((~inside).sum())} samples have joint angles outside the "
+                f"URDF's limits, left out: the first, sample {k}, "
+                f"q = {recording.q[k].tolist()} rad{hint}",
+                stacklevel=3,
+            )
+        return inside
+
     def _bounds(self):
         lo = [0.0, *self.com_bounds[:, 0]]
         hi = [self.max_mass, *self.com_bounds[:, 1]]
@@ -171,7 +193,8 @@ class BatchEstimator:
     def fit(self, recording: Recording) -> PayloadEstimate:
         """Estimate the payload from every usable sample of ``recording``.
 
-        Saturated samples (a load at ±100 %: the torque is only bounded) are
+        Saturated samples (a load at ±100 %: the torque is only bounded) and
+        samples with angles outside the URDF's joint limits (warned of) are
         left out and counted in ``n_rejected``.
 
         Raises:
@@ -180,7 +203,11 @@ class BatchEstimator:
             NotEnoughData: Fewer usable samples than parameters to fit.
         """
         check_arm(recording, self.arm)
-        usable = ~recording.saturated.any(axis=1)
+        if recording.nq != self.arm.nq:
+            raise BadShape(
+                "q", recording.q.shape, f"(N, {self.arm.nq}) for {self.arm!r}"
+            )
+        usable = ~recording.saturated.any(axis=1) & self._within_limits(recording)
         n_params = 4 + (2 * self.arm.nq if self.fit_calibration else 0)
         needed = max(2, -(-n_params // self.arm.nq))
         if usable.sum() < needed:
