@@ -12,6 +12,7 @@ be a degree of freedom the servo readings say nothing about.
 from __future__ import annotations
 
 import io
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,6 +56,13 @@ class ArmChain:
 
 def _parse(source: str, text: str | None, path: Path | None) -> yourdfpy.URDF:
     kwargs = {"load_meshes": False, "build_scene_graph": False}
+    # strict XML first: yourdfpy logs lxml's complaint and then "recovers" a
+    # half-read tree, whose errors would point away from the real one
+    try:
+        data = text.encode() if text is not None else path.read_bytes()
+        etree.fromstring(data, etree.XMLParser(remove_blank_text=True))
+    except etree.XMLSyntaxError as exc:
+        raise URDFError(source, f"is not well-formed XML: {exc}") from exc
     try:
         if text is not None:
             # bytes: lxml refuses text that declares its own encoding
@@ -67,6 +75,10 @@ def _parse(source: str, text: str | None, path: Path | None) -> yourdfpy.URDF:
         raise URDFError(source, f"is not a valid URDF: {exc}") from exc
     links = [link.name for link in urdf.robot.links]
     known = set(links)
+    for link in urdf.robot.links:
+        mass = None if link.inertial is None else link.inertial.mass
+        if mass is not None and not mass >= 0:  # NaN fails too
+            raise URDFError(source, f"link {link.name!r} has mass {mass} kg (< 0)")
     for joint in urdf.robot.joints:
         for end in (joint.parent, joint.child):
             if end not in known:
@@ -109,6 +121,30 @@ def _reroot(source: str, robot: yourdfpy.Robot, mount: str) -> None:
         joint.parent, joint.child = joint.child, joint.parent
 
 
+def _freeze_below_tool(source: str, robot, tool: str) -> None:
+    """Movable joints below the tool frame (a gripper's fingers, mimic ones
+    too) become fixed at their zero position: what the tool carries, not the
+    arm's chain. Said with their names."""
+    below, frozen = {tool}, []
+    changed = True
+    while changed:
+        changed = False
+        for joint in robot.joints:
+            if joint.parent in below and joint.child not in below:
+                below.add(joint.child)
+                changed = True
+                if joint.type != "fixed":
+                    frozen.append(joint.name)
+                    joint.type, joint.mimic, joint.limit = "fixed", None, None
+                    joint.axis = None
+    if frozen:
+        warnings.warn(
+            f"{source}: joints {frozen} below the tool frame {tool!r} are held "
+            "fixed at their zero position (the tool carries them)",
+            stacklevel=4,  # the caller of ArmModel.from_urdf
+        )
+
+
 def load_chain(
     path: str | Path | None = None,
     *,
@@ -149,6 +185,7 @@ def load_chain(
     joints_by_child = {joint.child: joint for joint in robot.joints}
     chain = list(reversed(_path_to_root(joints_by_child, tool_frame)))
     on_path = {joint.name for joint in chain}
+    _freeze_below_tool(source, robot, tool_frame)
     for joint in robot.joints:
         if joint.type in ("floating", "planar"):
             raise NotSerialChain(
@@ -156,7 +193,7 @@ def load_chain(
                 f"joint {joint.name!r} is {joint.type}; arms need 1-DoF joints",
                 [joint.name],
             )
-        if joint.mimic is not None:
+        if joint.mimic is not None and joint.name in on_path:
             raise NotSerialChain(
                 source,
                 f"joint {joint.name!r} mimics another; not supported",

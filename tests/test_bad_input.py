@@ -70,11 +70,14 @@ def test_branch_off_the_chain_is_not_serial():
     assert err.value.joints == ("to_b",)
 
 
-def test_gripper_finger_joint_off_the_chain_is_not_serial():
-    # so100's jaw joint is a branch when the tool is the wrist's gripper link
+def test_a_jaw_joint_below_the_tool_is_held_fixed_and_said():
+    # so100's jaw hangs below the wrist's gripper link: what the tool carries,
+    # held at its zero position (issue 14: a gripper's joints below the tool
+    # do not block the arm's chain), and said by name
     path = example_robot_data_urdf("so_arm_description/urdf/so100.urdf")
-    with pytest.raises(NotSerialChain, match="'gripper'"):
-        ArmModel.from_urdf(path, mount_frame="base", tool_frame="gripper")
+    with pytest.warns(UserWarning, match="below the tool frame 'gripper'"):
+        arm = ArmModel.from_urdf(path, mount_frame="base", tool_frame="gripper")
+    assert "Jaw" not in arm.joint_names and arm.nq == 5
 
 
 def test_mount_moved_by_a_joint_is_refused():
