@@ -314,6 +314,16 @@ def _window(text: str) -> tuple[float, float]:
     return start, stop
 
 
+def _seed(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"{seed}: must be ≥ 0")
+    return seed
+
+
 def _add_com_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--com",
@@ -402,8 +412,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .simulation import simulate
 
     out = check_output(args.output, "recording", [args.scenario])
-    if args.seed < 0:
-        raise CosimError(f"--seed {args.seed}: must be ≥ 0")
     scenario = load_scenario(args.scenario)
     where = "with its UAV FMU" if scenario.uav is not None else "on its base motion"
     print(f"simulating {scenario.name!r} ({scenario.duration:g} s, {where})")
@@ -586,7 +594,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="recording .npz to write (for skyscale fit and calibrate)",
     )
     sim.add_argument(
-        "--seed", type=int, default=0, help="seed of the sensor noise (default: 0)"
+        "--seed", type=_seed, default=0, help="seed of the sensor noise (default: 0)"
     )
     sim.set_defaults(run=_cmd_simulate)
 
@@ -652,7 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="shorter stages (4-5 s instead of 10-15 s)"
     )
     demo.add_argument(
-        "--seed", type=int, default=0, help="seed of the sensor noise (default: 0)"
+        "--seed", type=_seed, default=0, help="seed of the sensor noise (default: 0)"
     )
     demo.add_argument(
         "--uav",

@@ -31,6 +31,10 @@ def _angles(value: object, name: str, length: int | None = None) -> tuple:
     return numbers((value,) if np.ndim(value) == 0 else value, name, length)
 
 
+#: The largest peak acceleration of an oscillating base [m/s²] (5 g).
+MAX_BASE_ACCELERATION = 5 * 9.81
+
+
 @dataclass(frozen=True)
 class BaseOscillation:
     """The UAV moving sinusoidally along a world direction.
@@ -165,6 +169,28 @@ class Scenario:
                 raise ScenarioError(f"stages[{i}].pose_deg", stage.pose_deg, reason)
         object.__setattr__(self, "stages", stages)
         object.__setattr__(self, "rate", _positive("rate", self.rate))
+        for i, stage in enumerate(stages):
+            base = stage.base
+            if not isinstance(base, BaseOscillation):
+                continue
+            if base.frequency >= self.rate / 2:
+                reason = (
+                    f"must be below half the read rate ({self.rate / 2:g} Hz): "
+                    "the servo bus could not follow it"
+                )
+                raise ScenarioError(
+                    f"stages[{i}].base.frequency", base.frequency, reason
+                )
+            peak = (2 * np.pi * base.frequency) ** 2 * base.amplitude
+            if peak > MAX_BASE_ACCELERATION:
+                reason = (
+                    f"with amplitude {base.amplitude:g} m the UAV would accelerate "
+                    f"at {peak:.3g} m/s², over {MAX_BASE_ACCELERATION:g} m/s² "
+                    "(5 g: no multirotor does that)"
+                )
+                raise ScenarioError(
+                    f"stages[{i}].base.frequency", base.frequency, reason
+                )
         settle = number(self.settle, "settle")
         if settle < 0:
             raise ScenarioError("settle", self.settle, "must be ≥ 0")
@@ -196,21 +222,24 @@ class Scenario:
         if len(self.stages[0].pose_deg) != len(lower):
             stage = self.stages[0]
             raise ScenarioError(
-                f"{stage.name}.pose_deg", stage.pose_deg, f"needs {len(lower)} angles"
+                "stages[0].pose_deg",
+                stage.pose_deg,
+                f"needs {len(lower)} angles (stage {stage.name!r})",
             )
         start = self.start_pose()
         if ((start < lower) | (start > upper)).any():
             raise ScenarioError(
                 "start_pose_deg", self.start_pose_deg, "outside the joint limits"
             )
-        for stage in self.stages:
+        for k, stage in enumerate(self.stages):
             q = np.radians(stage.pose_deg)
             bad = (q < lower) | (q > upper)
             if bad.any():
                 j = int(np.flatnonzero(bad)[0])
                 raise ScenarioError(
-                    f"{stage.name}.pose_deg[{j}]",
+                    f"stages[{k}].pose_deg[{j}]",
                     stage.pose_deg[j],
-                    f"outside the joint limits [{np.degrees(lower[j]):.1f}°, "
+                    f"(stage {stage.name!r}) outside the joint limits "
+                    f"[{np.degrees(lower[j]):.1f}°, "
                     f"{np.degrees(upper[j]):.1f}°]",
                 )

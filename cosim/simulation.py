@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import bisect
+import warnings
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import replace
@@ -22,6 +23,9 @@ from .servo_model import ServoController, ServoModel, paper_servos
 
 #: Simulation step [s]: the servos' control loop and the integrator.
 STEP = 0.002
+
+#: A stage whose reads are saturated more often than this is said (warned).
+SATURATED_SHARE = 0.2
 
 
 class _Step(NamedTuple):
@@ -413,4 +417,28 @@ class ArmSimulation:
             np.reshape(rows["base"], (n, 13)),
             truth,
         )
+        self._say_saturation(recording, stage_of)
         return replace(recording, arm=self.arm.identity)  # it knows its arm
+
+    def _say_saturation(self, recording: Recording, stage_of: np.ndarray) -> None:
+        """Warn of stages where the servos sat at the Present Load register's
+        end for more than :data:`SATURATED_SHARE` of the reads: they could not
+        hold the load (a slew to a new pose saturates a few reads, as a
+        position servo does; that is not said)."""
+        saturated = recording.saturated.any(axis=1)
+        n_stages = len(self.scenario.stages)
+        counts = np.bincount(stage_of[saturated], minlength=n_stages)
+        totals = np.bincount(stage_of, minlength=n_stages)
+        held = [k for k in range(n_stages) if counts[k] > SATURATED_SHARE * totals[k]]
+        if not held:
+            return
+        where = ", ".join(
+            f"stages[{k}] {self.scenario.stages[k].name!r}: {int(counts[k])}"
+            for k in held
+        )
+        warnings.warn(
+            f"{self.scenario.name!r}: the servos saturated in "
+            f"{int(saturated.sum())} of {len(saturated)} reads ({where}); "
+            "there the load is only bounded (flagged in recording.saturated)",
+            stacklevel=4,  # simulate's caller
+        )

@@ -226,15 +226,17 @@ def test_bad_servo_value_is_refused_naming_the_field():
 
 def test_pose_outside_the_limits_is_refused_before_simulating(paper_arm):
     scenario = Scenario("x", (Stage("up", 1.0, (120, 0)),))
-    with pytest.raises(ScenarioError, match=r"up\.pose_deg\[0\]"):
+    with pytest.raises(ScenarioError, match=r"stages\[0\]\.pose_deg\[0\]") as err:
         simulate(scenario, paper_arm)
+    assert "'up'" in str(err.value)
 
 
 def test_pose_with_the_wrong_angle_count_is_refused_naming_it(paper_arm):
     scenario = Scenario("x", (Stage("three", 1.0, (0, 0, 0)),))
     with pytest.raises(ScenarioError, match=r"needs 2 angles") as err:
         simulate(scenario, paper_arm)
-    assert err.value.field == "three.pose_deg"
+    assert err.value.field == "stages[0].pose_deg"
+    assert "'three'" in str(err.value)
 
 
 def test_servos_on_different_supplies_are_refused(paper_arm):
