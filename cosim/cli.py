@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from dynamics import ArmModel, DynamicsError, Payload
+from dynamics.atomic_file import atomic_write
 from estimator import (
     BatchEstimator,
     CalibrationResult,
@@ -407,6 +408,72 @@ def _cmd_export_uav_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_online(args: argparse.Namespace) -> int:
+    from estimator import OnlineEstimator
+
+    arm = _arm(args)
+    calibration = (
+        None if args.calibration is None else CalibrationResult.load(args.calibration)
+    )
+    out = None if args.csv_out is None else check_output(args.csv_out, "csv")
+    plot = None if args.plot is None else check_output(args.plot, "figure")
+    recording = _recording(args.recording, args)
+    options = {} if args.noise_std is None else {"noise_std": args.noise_std}
+    estimator = OnlineEstimator(arm, calibration, com=args.com, **options)
+    estimates = estimator.run(recording)
+    events = [(t, e.events) for t, e in zip(recording.t, estimates, strict=True)]
+    changes = [(t, ev) for t, ev in events if "change" in ev]
+    last = estimates[-1]
+    print(estimate_report(last))
+    print(
+        f"{len(changes)} load changes detected"
+        + "".join(f"\n  {t:8.2f} s: {', '.join(ev)}" for t, ev in changes)
+    )
+    if out is not None:
+        rows = [estimate_fields(e) for e in estimates]
+        with atomic_write(out) as file:
+            file.write("t_s," + ",".join(rows[0]) + "\n")
+            for t, row in zip(recording.t, rows, strict=True):
+                values = ("" if v is None else str(v) for v in row.values())
+                file.write(f"{t}," + ",".join(values) + "\n")
+        print(f"wrote {out}")
+    if plot is not None:
+        _plot_online(recording, estimates, plot)
+        print(f"wrote {plot}")
+    return 0 if last.valid else 1
+
+
+def _plot_online(recording, estimates, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = recording.t
+    mass = np.array([e.mass for e in estimates])
+    std = np.array([e.mass_std for e in estimates])
+    valid = np.array([e.valid for e in estimates])
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(t, mass, color="0.6", lw=0.8, label="estimate")
+    ax.plot(t, np.where(valid, mass, np.nan), color="C0", lw=1.5, label="valid")
+    ax.fill_between(
+        t, mass - 2 * std, mass + 2 * std, color="C0", alpha=0.15, label="±2σ"
+    )
+    if recording.truth and "mass" in recording.truth:
+        ax.plot(t, recording.truth["mass"], "k--", lw=1, label="truth")
+    for k, e in enumerate(estimates):
+        if "change" in e.events:
+            ax.axvline(t[k], color="C3", lw=0.8, alpha=0.6)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("payload mass [kg]")
+    ax.set_title("online estimate (red: detected load changes)")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as file:
+        fig.savefig(file, format="png", dpi=120)
+    plt.close(fig)
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from .scenario_file import load_scenario
     from .simulation import simulate
@@ -597,6 +664,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=_seed, default=0, help="seed of the sensor noise (default: 0)"
     )
     sim.set_defaults(run=_cmd_simulate)
+
+    online = sub.add_parser(
+        "online", help="run the online estimator over a recording or log"
+    )
+    online.add_argument("recording", help="a .npz recording, or a CSV/JSON log")
+    _add_arm_options(online, calibration=True)
+    _add_com_option(online)
+    _add_log_options(online)
+    online.add_argument("--noise-std", type=float, default=None, help="[N·m]")
+    online.add_argument("--csv", dest="csv_out", default=None, help="per-sample CSV")
+    online.add_argument("--plot", default=None, help="the estimate's curve (PNG)")
+    online.set_defaults(run=_cmd_online)
 
     live = sub.add_parser("live", help="read live servos and print the online estimate")
     live.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0")

@@ -57,11 +57,25 @@ def _reads(reader: Callable[[Path], object], path: Path) -> bool:
     return True
 
 
+def _online_csv(path: Path) -> None:
+    """``skyscale online --csv``'s table: its header starts ``t_s,mass_kg``."""
+    with path.open() as file:
+        if not file.readline().startswith("t_s,mass_kg"):
+            raise ValueError("not an online estimate table")
+
+
+def _png(path: Path) -> None:
+    if path.read_bytes()[:8] != b"\x89PNG\r\n\x1a\n":
+        raise ValueError("not a PNG image")
+
+
 #: Kind of file → (words for it, the reader that accepts such a file).
 KINDS: dict[str, tuple[str, Callable[[Path], object]]] = {
     "calibration": ("a servo calibration (JSON)", load_calibration),
     "recording": ("a recording (.npz)", read_arrays),
     "fmu": ("an FMU", _fmu_description),
+    "csv": ("an online estimate table (CSV)", _online_csv),
+    "figure": ("a PNG figure", _png),
 }
 
 

@@ -167,3 +167,22 @@ def test_version():
     with pytest.raises(SystemExit) as err:
         main(["--version"])
     assert err.value.code == 0
+
+
+@pytest.mark.slow  # a simulated grasp and a figure
+def test_skyscale_online_runs_the_estimator_over_a_recording(tmp_path, capsys):
+    from cosim import Scenario, Stage, simulate
+
+    stages = (Stage("empty", 3.0, (45, 45)), Stage("grasp", 3.0, (45, 45), 0.2))
+    simulate(Scenario("grasp", stages), seed=2).save(tmp_path / "run.npz")
+    table, figure = tmp_path / "online.csv", tmp_path / "online.png"
+    argv = ["online", str(tmp_path / "run.npz"), "--com", "0,0,0"]
+    code = main([*argv, "--csv", str(table), "--plot", str(figure)])
+    out = capsys.readouterr().out
+    assert code in (0, 1) and "load changes detected" in out
+    assert "grasp" in out  # the change at the grasp, with its time
+    lines = table.read_text().splitlines()
+    assert lines[0].startswith("t_s,mass_kg") and len(lines) == 1 + 300
+    assert figure.read_bytes()[:4] == b"\x89PNG"
+    # the recording is never overwritten by an output
+    assert main([*argv, "--csv", str(tmp_path / "run.npz")]) == 2
