@@ -287,6 +287,27 @@ class BatchEstimator:
         rows_seen = (windows.max() + 1) * self.arm.nq if self.fit_calibration else None
         return self._estimate(x, status, data, residual, noise, usable, rows, rows_seen)
 
+    def _calibration_bias(self, info, sens, noise) -> np.ndarray:
+        """What the calibration's own error does to the estimate: each
+        joint's ``bias_std`` (:class:`ServoCalibration`, the calibration's
+        cross-validated torque error) as a torque bias held over the whole
+        recording, pushed through the fit: Σ_j σ_j² d_j d_jᵀ with d_j the
+        estimate's response to a unit bias on joint j. Noise averages out
+        over samples; this does not, so it is what bounds the σ of a long
+        recording."""
+        bias = np.array([cal.bias_std or 0.0 for cal in self.calibrations])
+        extra = np.zeros((sens.shape[2], sens.shape[2]))
+        if not bias.any():
+            return extra
+        inverse = np.linalg.pinv(info)
+        for j in np.flatnonzero(bias):
+            unit = np.zeros(sens.shape[:2])
+            unit[:, j] = 1.0
+            _, response = gls_normal_equations(sens, unit, *noise.gls_terms())
+            d = inverse @ response
+            extra += bias[j] ** 2 * np.outer(d, d)
+        return extra
+
     def _signed_readings(self, data) -> np.ndarray:
         """``dir·reading − be·v`` (N, nq) [reading units]: what the gain scales."""
         direction = np.array([cal.direction for cal in self.calibrations])
@@ -380,7 +401,8 @@ class BatchEstimator:
         independent = residual.size if independent is None else independent
         dof = max(independent - int(mask_all.sum()), 1)
         chi2 = gls_chi2(residual, *noise.gls_terms())
-        cov = mask_covariance(cov * max(1.0, chi2 / dof), mask_all, fixed)
+        cov = cov * max(1.0, chi2 / dof) + self._calibration_bias(info, sens, noise)
+        cov = mask_covariance(cov, mask_all, fixed)
         # an estimated value pinned at its box is no Gaussian estimate: its
         # covariance says nothing (m = 0, "no load", is an answer, though)
         lo, hi = self._bounds()

@@ -318,10 +318,18 @@ def calibrate(
                 held_out = cal.load_torque(seg_reading[test, j], seg_motion[test, j])
                 errors[test, j] = seg_model[test, j] - held_out
         cv_rms = np.sqrt(np.nanmean(errors**2, axis=0))
-    # each calibration carries the noise it measured, through its file too
+    # each calibration carries the noise it measured and its own error,
+    # through its file too: what the cross-validated error exceeds the
+    # in-sample one by (the friction held per pose, in both, is the noise
+    # model's already; the excess is the fitted gain's and offset's error)
+    own = np.sqrt(np.maximum(cv_rms**2 - residual_rms**2, 0.0))
     fitted = [
-        replace(cal, noise_std=float(s)) if s > 0 else cal
-        for cal, s in zip(fitted, noise_std, strict=True)
+        replace(
+            cal,
+            noise_std=float(s) if s > 0 else None,
+            bias_std=float(b) if np.isfinite(b) else None,
+        )
+        for cal, s, b in zip(fitted, noise_std, own, strict=True)
     ]
     return CalibrationResult(
         calibrations=dict(zip(arm.joint_names, fitted, strict=True)),

@@ -22,6 +22,7 @@ sliding samples the noise.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -109,6 +110,14 @@ def calibrate_moving(
         cv_rms.append(
             float(np.sqrt(np.mean(np.concatenate(errors) ** 2))) if errors else np.nan
         )
+    # the calibration's own error: what the held-out error exceeds the
+    # in-sample one by (as estimator.calibrate)
+    fitted = [
+        replace(cal, bias_std=float(np.sqrt(max(cv**2 - rms**2, 0.0))))
+        if np.isfinite(cv)
+        else cal
+        for cal, cv, rms in zip(fitted, cv_rms, residual_rms, strict=True)
+    ]
     return CalibrationResult(
         calibrations=dict(zip(arm.joint_names, fitted, strict=True)),
         residual_rms=np.array(residual_rms),

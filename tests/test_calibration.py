@@ -214,3 +214,22 @@ def test_calibrate_cuts_the_transients_after_each_load_change():
         assert band == pytest.approx(by_hand.calibrations[joint].friction, rel=0.3)
     with pytest.raises(ValueError, match="transient"):
         calibrate(arm, runs, transient=-1.0)
+
+
+def test_the_calibrations_own_error_widens_the_batch_sigma(arm, result):
+    # calibrate's held-out error beyond its in-sample one travels as bias_std,
+    # and the batch fit's σ takes it in (a bias that does not average out)
+    from dataclasses import replace
+
+    rng = np.random.default_rng(11)
+    run = _servo_run(arm, 0.2, rng, poses=[(45, 45), (30, 20), (60, 10)], samples=50)
+    cals = {k: replace(c, bias_std=None) for k, c in result.calibrations.items()}
+    without = BatchEstimator(arm, cals).fit(run)
+    biased = {k: replace(c, bias_std=0.02) for k, c in cals.items()}
+    with_bias = BatchEstimator(arm, biased).fit(run)
+    assert with_bias.mass == pytest.approx(without.mass, rel=1e-9)  # σ only
+    assert with_bias.mass_std > without.mass_std
+    # a 0.02 N·m bias at a ~0.15 m lever of 9.81 m/s²: some 10 g of mass
+    assert with_bias.mass_std > 0.005
+    for cal in result.calibrations.values():
+        assert cal.bias_std is None or cal.bias_std >= 0

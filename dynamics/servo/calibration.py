@@ -62,6 +62,11 @@ class ServoCalibration:
         noise_std: The white noise of the calibrated reading [N·m], as the
             calibration measured it (``None``: not known); the estimators'
             default noise for this joint.
+        bias_std: The calibration's own error [N·m]: what its cross-validated
+            torque error at poses it was not fitted on exceeds the error left
+            where it was (``None``: not known).
+            A bias a recording keeps throughout; the batch fit's σ includes
+            what it does to the estimate.
     """
 
     gain: float = 1.0
@@ -71,6 +76,7 @@ class ServoCalibration:
     coulomb: float = 0.0
     damping: float = 0.0
     noise_std: float | None = None
+    bias_std: float | None = None
 
     def __post_init__(self) -> None:
         # Normalised to plain floats/ints so to_dict() is always JSON-ready.
@@ -88,6 +94,9 @@ class ServoCalibration:
         if self.noise_std is not None:
             noise = _real("noise_std", self.noise_std, positive=True)
             object.__setattr__(self, "noise_std", noise)
+        if self.bias_std is not None:
+            bias = _real("bias_std", self.bias_std, non_negative=True)
+            object.__setattr__(self, "bias_std", bias)
 
     def apply(self, torque_reading):
         """Joint torque in [N·m] = direction·gain·reading + offset.
@@ -125,10 +134,12 @@ class ServoCalibration:
         return _out((arr - self.offset) / (self.direction * self.gain), scalar)
 
     def to_dict(self) -> dict[str, float | int]:
-        """Return the fields as a JSON-ready dict (``noise_std`` only if known)."""
+        """Return the fields as a JSON-ready dict (``noise_std`` and
+        ``bias_std`` only if known)."""
         out = asdict(self)
-        if out["noise_std"] is None:
-            del out["noise_std"]
+        for key in ("noise_std", "bias_std"):
+            if out[key] is None:
+                del out[key]
         return out
 
     @classmethod
