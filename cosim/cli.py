@@ -197,6 +197,15 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         recording = recording.between(start, stop)
         if len(recording) == 0:
             raise ValueError(f"--start/--stop: no samples in [{start}, {stop}) s")
+    if args.segments:
+        parts = estimator.fit_segments(recording)
+        for start, stop, part in parts:
+            fields = {"t_start_s": start, "t_stop_s": stop, **estimate_fields(part)}
+            if args.json:
+                print(json.dumps(fields))
+            else:
+                print(f"[{start:.2f}, {stop:.2f}) s:\n{estimate_report(part)}")
+        return 0 if parts and all(p.valid for _, _, p in parts) else 1
     estimate = estimator.fit(recording)
     fields = estimate_fields(estimate)
     if args.json:
@@ -598,6 +607,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_com_option(fit)
     _add_log_options(fit)
+    fit.add_argument(
+        "--segments",
+        action="store_true",
+        help="fit each stretch of one load apart (the online change detector "
+        "finds the grasps and releases)",
+    )
     fit.add_argument("--start", type=float, default=None, help="from t ≥ START [s]")
     fit.add_argument("--stop", type=float, default=None, help="to t < STOP [s]")
     out = fit.add_mutually_exclusive_group()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from collections.abc import Mapping, Sequence
 
@@ -307,6 +308,59 @@ class BatchEstimator:
             d = inverse @ response
             extra += bias[j] ** 2 * np.outer(d, d)
         return extra
+
+    def fit_segments(
+        self, recording: Recording, *, transient: float = 1.0, **online
+    ) -> list[tuple[float, float, PayloadEstimate]]:
+        """Fit each stretch of one load separately: a recording in which the
+        payload changes (a grasp, a release) is never one estimate.
+
+        The changes are where the online estimator's change detector fires
+        (:class:`~estimator.OnlineEstimator` with this fit's calibration and
+        ``online`` options); each stretch between them, less ``transient``
+        seconds on both sides of each change (the servos settling after it,
+        and the samples the detector took to see it before), is fitted on
+        its own.
+
+        Returns:
+            ``(t_start, t_stop, estimate)`` per stretch [s], in order (a
+            stretch too short to fit is left out).
+        """
+        from .online_estimator import OnlineEstimator
+
+        check_arm(recording, self.arm)
+        options = dict(online)
+        options.setdefault("com", self._known_com())
+        tracker = OnlineEstimator(
+            self.arm, self.calibrations_mapping(), noise_std=self.noise_std, **options
+        )
+        changes = [
+            float(recording.t[k])
+            for k, e in enumerate(tracker.run(recording))
+            if "change" in e.events
+        ]
+        edges = [float(recording.t[0]), *changes, float(recording.t[-1]) + 1e-9]
+        out = []
+        last = len(edges) - 2
+        for k, (start, stop) in enumerate(itertools.pairwise(edges)):
+            begin = start + (transient if k > 0 else 0.0)
+            end = stop - (transient if k < last else 0.0)
+            if end <= begin:
+                continue
+            part = recording.between(begin, end)
+            try:
+                out.append((begin, end, self.fit(part)))
+            except NotEnoughData:
+                continue
+        return out
+
+    def calibrations_mapping(self) -> dict[str, ServoCalibration]:
+        """The calibration used, joint name → :class:`ServoCalibration`."""
+        return dict(zip(self.arm.joint_names, self.calibrations, strict=True))
+
+    def _known_com(self):
+        fixed = self.com_bounds[:, 0] == self.com_bounds[:, 1]
+        return tuple(self.com_bounds[:, 0]) if fixed.all() else None
 
     def _signed_readings(self, data) -> np.ndarray:
         """``dir·reading − be·v`` (N, nq) [reading units]: what the gain scales."""

@@ -68,3 +68,34 @@ def test_a_load_change_inside_the_recording_is_not_valid(pendulum):
     )
     assert not fit.valid
     assert not fit.extras["consistent"]
+
+
+def test_a_load_change_is_not_valid_with_the_noise_learnt_either(pendulum):
+    masses = [0.2] * 200 + [0.3] * 200
+    fit = BatchEstimator(pendulum, com=(0, 0, 0)).fit(_swing(pendulum, masses, NOISE))
+    assert not fit.valid  # the scatter within segments is small: χ² sees the jump
+
+
+def test_a_recording_with_a_load_change_is_fitted_per_segment(pendulum):
+    masses = [0.2] * 300 + [0.35] * 300
+    rec = _swing(pendulum, masses, NOISE)
+    parts = BatchEstimator(pendulum, com=(0, 0, 0), noise_std=NOISE).fit_segments(rec)
+    assert len(parts) == 2
+    (_, end, first), (start, _, second) = parts
+    assert end < 6.0 < start  # the true change at 6 s, its transients left out
+    for estimate, mass in ((first, 0.2), (second, 0.35)):
+        assert estimate.valid
+        assert abs(estimate.mass - mass) <= 3 * estimate.mass_std
+
+
+def test_skyscale_fit_segments(pendulum, tmp_path, capsys):
+    import json
+
+    from cosim.cli import main
+
+    _swing(pendulum, [0.2] * 300 + [0.35] * 300, NOISE).save(tmp_path / "run.npz")
+    argv = ["fit", str(tmp_path / "run.npz"), "--urdf", str(URDF)]
+    argv += ["--mount", "mount", "--tool", "tip", "--com", "0,0,0"]
+    assert main([*argv, "--noise-std", str(NOISE), "--segments", "--json"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [round(r["mass_kg"], 2) for r in rows] == [0.2, 0.35]
