@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from estimator_data import motion_signs
 
-from dynamics import BaseMotion, InvalidInput, Payload, ServoCalibration
+from dynamics import ArmModel, BaseMotion, InvalidInput, Payload, ServoCalibration
 from estimator import OnlineEstimator, Recording
 from estimator.online_estimator import _evaluator
 from estimator.online_layout import (
@@ -1029,3 +1029,21 @@ def test_once_valid_the_online_mass_is_never_nan(paper_arm):
     assert out[-1].valid and out[-1].mass == pytest.approx(0.4, rel=0.02)
     # a component never determined (tool y: along the joint axes) stays NaN
     assert np.isnan(out[-1].com[1])
+
+
+@pytest.mark.slow  # series B simulated
+def test_valid_does_not_flicker_on_a_constant_payload_under_a_shaking_uav():
+    # issue 13: once valid on a constant payload, it stays so, and the
+    # change detector stays quiet while the friction flips with the shaking
+    from cosim import simulate
+    from cosim.evaluation import fit_calibration
+    from cosim.scenarios import series_b
+
+    arm = ArmModel.from_urdf()
+    calibration = fit_calibration(arm)
+    rec = simulate(series_b(stage_duration=6.0), arm, seed=3)
+    estimates = OnlineEstimator(arm, calibration).run(rec)
+    valid = np.array([e.valid for e in estimates])
+    assert valid[-1]
+    assert np.count_nonzero(np.diff(valid.astype(int))) <= 1  # up once, no flicker
+    assert not any("change" in e.events for e in estimates)
