@@ -55,14 +55,16 @@ def main() -> None:
         seconds = _median(lambda: read_log(path, ["XL330"], COLUMNS))
         rec = read_log(path, ["XL330"], COLUMNS)
     print(
-        f"read_log, {len(rec)} samples: median {seconds * 1000:.0f} ms (target ≤ 100 ms)"
+        f"read_log, {len(rec)} samples: median {seconds * 1000:.0f} ms "
+        "(target ≤ 100 ms)"
     )
     arm = ArmModel.from_urdf(ROOT / "tests" / "data" / "pendulum.urdf", "mount", "tip")
     estimator = BatchEstimator(arm, com=(0.0, 0.0, 0.0))
     estimator.fit(rec)
     seconds = _median(lambda: estimator.fit(rec))
     print(
-        f"batch fit, {len(rec)} samples: median {seconds * 1000:.0f} ms (target ≤ 500 ms)"
+        f"batch fit, {len(rec)} samples: median {seconds * 1000:.0f} ms "
+        "(target ≤ 500 ms)"
     )
 
 
