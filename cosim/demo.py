@@ -11,7 +11,6 @@ every stage (:func:`cosim.evaluation.evaluate`), and writes ``results.csv``,
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import statistics
 import tempfile
@@ -138,6 +137,46 @@ def summary(results: list[StageResult]) -> list[dict[str, object]]:
         values += (_ratio(batch.error, r.error), _ratio(online.error, r.error))
         values += (online.settling_time,)
         rows.append(dict(zip(SUMMARY_COLUMNS, values, strict=True)))
+    return rows
+
+
+#: results.csv: StageResult field → (column, with its unit; decimals: what
+#: the value is known to: 0.1 g for masses, 10 ms for times).
+RESULT_COLUMNS = {
+    "run": ("run", None),
+    "stage": ("stage", None),
+    "estimator": ("estimator", None),
+    "truth": ("truth_kg", 4),
+    "mean": ("mean_kg", 4),
+    "error": ("error_kg", 4),
+    "rel_error": ("rel_error", 4),
+    "std_direct": ("std_direct_kg", 5),
+    "std_settled": ("std_settled_kg", 5),
+    "settling_time": ("settling_time_s", 2),
+    "reported_std": ("reported_std_kg", 5),
+    "crb_std": ("crb_std_kg", 5),
+}
+
+
+def result_rows(results: list[StageResult]) -> list[dict]:
+    """results.csv's rows: units in the column names, values rounded to
+    their precision, blank where there is none (NaN), and the settling time
+    blank where the stage's load did not change from the one before."""
+    rows, previous = [], {}
+    for r in results:
+        row = {}
+        for name, (column, decimals) in RESULT_COLUMNS.items():
+            value = getattr(r, name)
+            if decimals is not None:
+                value = (
+                    "" if not math.isfinite(value) else round(float(value), decimals)
+                )
+            row[column] = value
+        key = (r.run, r.estimator)
+        if previous.get(key, 0.0) == r.truth:  # no load change: nothing to settle
+            row["settling_time_s"] = ""
+        previous[key] = r.truth
+        rows.append(row)
     return rows
 
 
@@ -326,10 +365,10 @@ def run_demo(
         paper, online = estimates
         path = out / f"figure_{name}.png"
         figures.append(plot_run(path, name, scenario, rec, paper, online))
-    fields = [f.name for f in dataclasses.fields(StageResult)]
+    columns = [column for column, _ in RESULT_COLUMNS.values()]
     rows_one = table_one(results)
     files = [
-        _write_csv(out / "results.csv", fields, map(dataclasses.asdict, results)),
+        _write_csv(out / "results.csv", columns, result_rows(results)),
         _write_csv(out / "table_one.csv", TABLE_ONE_COLUMNS, rows_one),
         _write_csv(out / "summary.csv", SUMMARY_COLUMNS, summary(results)),
         *figures,

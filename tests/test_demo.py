@@ -84,7 +84,10 @@ def test_demo_writes_every_file(demo):
 def test_results_csv_has_every_estimator_on_every_stage(demo):
     result, api_dir, *_ = demo
     header, rows = _rows(api_dir / "results.csv")
-    assert header == [f.name for f in dataclasses.fields(StageResult)]
+    assert header[:3] == ["run", "stage", "estimator"]
+    assert "truth_kg" in header and "settling_time_s" in header  # units named
+    assert all(r["settling_time_s"] == "" for r in rows if r["stage"] == "no load")
+    assert all(len(r["mean_kg"].split(".")[-1]) <= 4 for r in rows if r["mean_kg"])
     n_stages = sum(len(s.stages) for s in demo_series(quick=True).values())
     assert len(rows) == len(result.results) == 3 * n_stages
     seen = {(r["run"], r["stage"], r["estimator"]) for r in rows}
