@@ -364,7 +364,12 @@ def run_demo(
         results += run_results
         paper, online = estimates
         path = out / f"figure_{name}.png"
-        figures.append(plot_run(path, name, scenario, rec, paper, online))
+        batch = [
+            (r.mean, r.reported_std) for r in run_results if r.estimator == "batch"
+        ]
+        if len(batch) != len(scenario.stages):
+            batch = None
+        figures.append(plot_run(path, name, scenario, rec, paper, online, batch))
     columns = [column for column, _ in RESULT_COLUMNS.values()]
     rows_one = table_one(results)
     files = [

@@ -38,6 +38,25 @@ def mass_limits(truth_max: float) -> tuple[float, float]:
     return -0.1, 1.5 * max(float(truth_max), 0.0) + 0.1
 
 
+def _stage_label(stage) -> str:
+    """A stage's label in the y axis's unit (kg), with its base motion."""
+    label = f"{stage.payload_mass:.3g} kg"
+    base = stage.base
+    if base is not None and hasattr(base, "frequency"):
+        label += f", {base.frequency:g} Hz ±{base.amplitude * 100:g} cm"
+    return label
+
+
+def _title(name: str, scenario: Scenario) -> str:
+    """The run and its experiment; the pose where every stage holds one."""
+    poses = {tuple(s.pose_deg) for s in scenario.stages}
+    title = f"{name}: {scenario.name}"
+    if len(poses) == 1 and "POS(" not in scenario.name:
+        (pose,) = poses
+        title += f" at POS({', '.join(f'{a:g}' for a in pose)})"
+    return title
+
+
 def _online_arrays(estimates: Sequence[PayloadEstimate]):
     """Online mass and its std per sample (N,) [kg], NaN where missing."""
     mass = np.array([e.mass for e in estimates], dtype=float)
@@ -52,6 +71,7 @@ def plot_run(
     recording: Recording,
     paper_run: PaperRun,
     online_estimates: Sequence[PayloadEstimate],
+    batch: Sequence[tuple[float, float]] | None = None,
 ) -> Path:
     """Draw one run as the paper's Figures 6–9 do and save it as a PNG.
 
@@ -72,6 +92,8 @@ def plot_run(
         paper_run: :meth:`PaperEstimator.run` on ``recording``.
         online_estimates: :meth:`OnlineEstimator.run` on ``recording``, one
             per sample.
+        batch: The batch fit per stage, (mass, std) [kg] (NaN: none), drawn
+            as a level with its ±2σ over the stage.
 
     Returns: ``path`` as a :class:`~pathlib.Path`.
 
@@ -116,6 +138,29 @@ def plot_run(
         label="skyscale online ±2σ",
     )
     ax.plot(t, online, lw=1.6, color="tab:blue", label="skyscale online")
+    if batch is not None:
+        ends = [*scenario.starts[1:], float(scenario.duration)]
+        first = True
+        for start, end, (mass, std) in zip(scenario.starts, ends, batch, strict=True):
+            if not np.isfinite(mass):
+                continue
+            ax.plot(
+                [start, end],
+                [mass, mass],
+                lw=2.0,
+                color="tab:green",
+                label="skyscale batch fit ±2σ" if first else None,
+            )
+            if np.isfinite(std):
+                ax.fill_between(
+                    [start, end],
+                    mass - 2 * std,
+                    mass + 2 * std,
+                    color="tab:green",
+                    alpha=0.15,
+                    lw=0,
+                )
+            first = False
     ax.plot(
         t, truth, "--", drawstyle="steps-post", lw=1.4, color="k", label="true mass"
     )
@@ -126,7 +171,7 @@ def plot_run(
         ax.text(
             start,
             0.98,
-            f" {stage.name}",
+            f" {_stage_label(stage)}",
             transform=label_y,
             va="top",
             ha="left",
@@ -139,7 +184,7 @@ def plot_run(
     ax.set_ylim(*mass_limits(truth_max))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("mass [kg]")
-    ax.set_title(name)
+    ax.set_title(_title(name, scenario))
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.92), fontsize=8, ncol=2)
     with atomic_write(path, "wb") as f:
