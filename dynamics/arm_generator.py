@@ -25,7 +25,7 @@ from lxml import etree
 from .atomic_file import atomic_write
 from .exceptions import InvalidInput
 from .resources import PAPER_ARM, PAPER_ARM_ON_QUADROTOR, example_robot_data_urdf
-from .servo import SERVOS
+from .servo import servo_spec
 
 _ALUMINIUM = 2700.0  # [kg/m³]
 _BRACKET_SECTION = (0.025, 0.002)  # [m] width × thickness, estimated
@@ -50,7 +50,7 @@ class Part:
 
 
 def _servo_case(servo: str, centre, purpose: str) -> Part:
-    spec = SERVOS[servo]
+    spec = servo_spec(servo)
     # the case's longest side lies along the link (z)
     size = tuple(sorted(spec.size_m))
     return Part(
@@ -111,9 +111,9 @@ class ArmSpec:
     parts: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for servo in (self.joint1_servo, self.joint2_servo, self.gripper_servo):
-            if servo not in SERVOS:
-                raise InvalidInput("servo", servo, f"unknown; known: {sorted(SERVOS)}")
+        for role in ("joint1_servo", "joint2_servo", "gripper_servo"):
+            # any case and spelling (servo_spec), kept as the catalogue names it
+            object.__setattr__(self, role, servo_spec(getattr(self, role)).name)
         for name in ("l1", "l2"):
             if not getattr(self, name) > 0.0:
                 raise InvalidInput(name, getattr(self, name), "must be > 0 [m]")
@@ -176,8 +176,10 @@ def _arm_robot(spec: ArmSpec) -> yourdfpy.Robot:
         start=1,
     ):
         limit = yourdfpy.Limit(
-            effort=float(SERVOS[servo].stall_torque(SERVOS[servo].rated_voltage)),
-            velocity=float(SERVOS[servo].no_load_speed),
+            effort=float(
+                servo_spec(servo).stall_torque(servo_spec(servo).rated_voltage)
+            ),
+            velocity=float(servo_spec(servo).no_load_speed),
             lower=float(limits[0]),
             upper=float(limits[1]),
         )

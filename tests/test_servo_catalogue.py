@@ -150,3 +150,12 @@ def test_from_raw_refuses_a_reading_the_servo_lacks_and_two_readings():
         )
     with pytest.raises(Exception, match="needs the speed"):
         Recording.from_raw(t, ["XL330"], ticks, pwm_register=[[10], [10]])
+
+
+def test_the_arm_generator_takes_servo_names_in_any_case():
+    from dynamics.arm_generator import ArmSpec
+
+    spec = ArmSpec(joint1_servo="mx-28", joint2_servo="ax18a")
+    assert (spec.joint1_servo, spec.joint2_servo) == ("MX-28", "AX-18A")
+    with pytest.raises(InvalidInput, match="known: MX-28"):
+        ArmSpec(joint1_servo="MX-12")
