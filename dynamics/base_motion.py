@@ -272,19 +272,6 @@ class BaseMotion:
             )
             yield motion
 
-    def with_accelerations(
-        self, angular_acceleration: object, linear_acceleration: object
-    ) -> BaseMotion:
-        """The same attitude and rate with other accelerations: α [rad/s²]
-        (mount frame) and a [m/s²] (world frame, gravity excluded)."""
-        alpha = as_vector("base.angular_acceleration", angular_acceleration, 3)
-        accel = as_vector("base.linear_acceleration", linear_acceleration, 3)
-        motion = object.__new__(type(self))
-        motion._fill(
-            self.orientation_xyzw, self.angular_velocity, alpha, accel, self.rotation
-        )
-        return motion
-
     @property
     def gravity_in_mount(self) -> np.ndarray:
         """Gravity expressed in the mount frame [m/s²]."""

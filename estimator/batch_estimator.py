@@ -332,7 +332,10 @@ class BatchEstimator:
         options = dict(online)
         options.setdefault("com", self._known_com())
         tracker = OnlineEstimator(
-            self.arm, self.calibrations_mapping(), noise_std=self.noise_std, **options
+            self.arm,
+            dict(zip(self.arm.joint_names, self.calibrations, strict=True)),
+            noise_std=self.noise_std,
+            **options,
         )
         changes = [
             float(recording.t[k])
@@ -353,10 +356,6 @@ class BatchEstimator:
             except NotEnoughData:
                 continue
         return out
-
-    def calibrations_mapping(self) -> dict[str, ServoCalibration]:
-        """The calibration used, joint name → :class:`ServoCalibration`."""
-        return dict(zip(self.arm.joint_names, self.calibrations, strict=True))
 
     def _known_com(self):
         fixed = self.com_bounds[:, 0] == self.com_bounds[:, 1]

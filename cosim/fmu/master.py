@@ -149,7 +149,6 @@ class UavLink:
         self.payloads = [
             Payload(s.payload_mass, s.payload_com) for s in scenario.stages
         ]
-        self.nq = arm.nq
         self.count = 0
         tau = coupling.inertia_filter
         self.alpha = 1.0 if tau == 0 else -np.expm1(-coupling.step / tau)
