@@ -36,7 +36,7 @@ import numpy as np
 
 from dynamics import BaseMotion
 from dynamics.exceptions import DynamicsError
-from dynamics.servo import LOAD_LIMIT, ServoSpec, servo_specs
+from dynamics.servo import ServoSpec, servo_specs
 
 from .exceptions import LogError
 from .log_reader import CUTOFF, derivative
@@ -120,15 +120,18 @@ def read_bag(
         a = derivative(t, v, cutoff)
     else:
         a = None
-    if effort == "pwm" and joint_topic is not None:
-        if v is None:
+    if effort != "torque" and joint_topic is not None:
+        if effort == "pwm" and v is None:
             raise LogError(path, topic, "a PWM effort needs the speed (derive=True)")
-        tau = np.column_stack(
-            [
-                s.duty_to_torque(tau[:, j], v[:, j], raw["voltage"])
-                for j, s in enumerate(specs)
-            ]
-        )
+        speed = np.zeros_like(tau) if v is None else v
+        try:
+            for j, s in enumerate(specs):
+                saturated[:, j] = s.reading_saturated(effort, tau[:, j])
+                tau[:, j] = s.reading_torque(
+                    effort, tau[:, j], speed[:, j], raw["voltage"]
+                )
+        except DynamicsError as exc:
+            raise LogError(path, topic, f"effort: {exc}") from exc
     base = None
     if imu_topic is not None:
         keep, base = _imu_base(path, imu_topic, messages[imu_topic], t, cutoff)
@@ -211,25 +214,9 @@ def _joint_states(path, topic, rows, specs, joints, effort, voltage):
             e[k, j] = msg.effort[i]
     volts = np.full(n, specs[0].rated_voltage if voltage is None else float(voltage))
     raw = {"effort": e.copy(), "voltage": volts}
-    saturated = np.zeros((n, nq), dtype=bool)
-    tau = e
-    try:
-        if effort == "current":
-            tau = np.column_stack(
-                [s.current_to_torque(e[:, j]) for j, s in enumerate(specs)]
-            )
-            limits = np.array([s.current_limit * s.current_unit for s in specs])
-            saturated = np.abs(e) >= limits * (1 - 1e-12)
-        elif effort == "load":
-            tau = np.column_stack(
-                [s.fraction_to_torque(e[:, j], volts) for j, s in enumerate(specs)]
-            )
-            saturated = np.abs(e) >= LOAD_LIMIT
-        elif effort == "pwm":
-            saturated = np.abs(e) >= 1.0  # the torque needs v: read_bag does it
-    except DynamicsError as exc:
-        raise LogError(path, topic, f"effort: {exc}") from exc
-    return t, q, (v if has_v else None), tau, raw, saturated
+    # the effort as it is (a torque already), or a reading read_bag converts
+    # once the speed is known (a PWM duty's back-EMF needs it)
+    return t, q, (v if has_v else None), e, raw, np.zeros((n, nq), dtype=bool)
 
 
 def _motor_states(path, topic, rows, specs, ids):
@@ -247,18 +234,19 @@ def _motor_states(path, topic, rows, specs, ids):
             ticks[k, j], speed[k, j] = m.position, m.speed
             load[k, j], volts[k, j] = m.load, m.voltage
     q, v, tau = (np.zeros((n, nq)) for _ in range(3))
+    saturated = np.zeros((n, nq), dtype=bool)
     for j, s in enumerate(specs):
         try:
             q[:, j] = s.ticks_to_rad(ticks[:, j])
             # the driver publishes speed signed in register units
             v[:, j] = speed[:, j] * s.rpm_per_speed_unit * np.pi / 30
-            tau[:, j] = s.fraction_to_torque(
-                s.ros_load_to_fraction(load[:, j]), volts[:, j]
-            )
+            fraction = s.ros_load_to_fraction(load[:, j])
+            tau[:, j] = s.reading_torque("load", fraction, voltage=volts[:, j])
+            saturated[:, j] = s.reading_saturated("load", fraction)
         except DynamicsError as exc:
             raise LogError(path, topic, f"motor {ids[j]!r}: {exc}") from exc
     raw = {"position_ticks": ticks, "load": load, "voltage": volts[:, 0]}
-    return t, q, v, tau, raw, np.abs(load) >= LOAD_LIMIT
+    return t, q, v, tau, raw, saturated
 
 
 def _imu_base(path, topic, rows, t, cutoff):

@@ -27,13 +27,7 @@ from .online_estimator import OnlineEstimator
 from .payload_estimate import PayloadEstimate
 from .recording import Recording
 from .servo_bus import BusSample, ServoBus
-
-#: The reading's from_raw keyword per torque reading.
-_READING_FIELDS = {
-    "load": "load_register",
-    "current": "current_register",
-    "pwm": "pwm_register",
-}
+from .servo_readings import register_field
 
 
 @dataclass(frozen=True)
@@ -133,7 +127,7 @@ def run_live(
 
 def _decode(bus: ServoBus, samples, times) -> Recording:
     """The reads as :meth:`Recording.from_raw` decodes them (bad ones dropped)."""
-    field = _READING_FIELDS[bus.specs[0].reading]
+    field = register_field(bus.specs[0].reading)
     return Recording.from_raw(
         np.asarray(times, dtype=float),
         bus.specs,

@@ -58,7 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from dynamics.exceptions import DynamicsError
-from dynamics.servo import LOAD_LIMIT, ServoSpec, servo_specs
+from dynamics.servo import ServoSpec, servo_specs
 
 from .exceptions import LogError
 from .recording import Recording
@@ -367,48 +367,25 @@ def _torques(path, column, reading, values, specs, units, v, voltage):
     factor = UNITS[reading][unit]
     if reading == "pwm" and v is None:
         raise LogError(path, "v", "a PWM reading needs the speed (or derive=True)")
-
-    def need(spec: ServoSpec) -> None:
-        if reading not in spec.readings:
-            reason = (
-                f"the {spec.name} reports {', '.join(spec.readings)}, not {reading}"
-            )
-            raise LogError(path, column, reason)
-
     for spec in specs:
-        need(spec)
-    if reading == "load":
-        to = (
-            (lambda s, x: x * factor)
-            if factor
-            else (lambda s, x: s.load_register_to_fraction(x))
-        )
-        fraction = _per_joint(path, column, to, values, specs)
-        tau = _per_joint(
-            path,
-            column,
-            lambda s, x: s.fraction_to_torque(x, voltage),
-            fraction,
-            specs,
-        )
-        return tau, np.abs(fraction) >= LOAD_LIMIT
-    if reading == "current":
-        to = (
-            (lambda s, x: x * factor)
-            if factor
-            else (lambda s, x: s.current_register_to_amps(x))
-        )
-        amps = _per_joint(path, column, to, values, specs)
-        tau = _per_joint(path, column, lambda s, x: s.current_to_torque(x), amps, specs)
-        limits = np.array([s.current_limit * s.current_unit for s in specs])
-        return tau, np.abs(amps) >= limits * (1 - 1e-12)
-    to = (
-        (lambda s, x: x * factor)
-        if factor
-        else (lambda s, x: s.pwm_register_to_duty(x))
-    )
-    duty = _per_joint(path, column, to, values, specs)
-    tau = np.empty_like(duty)
+        try:
+            spec.check_reading(reading)
+        except DynamicsError as exc:
+            raise LogError(path, column, exc.reason) from exc
+    if factor is None:  # the register as the servo reports it
+        to = lambda s, x: s.register_value(reading, x)  # noqa: E731
+    elif reading == "load":  # a fraction of stall torque, checked as ROS's
+        to = lambda s, x: s.ros_load_to_fraction(x * factor)  # noqa: E731
+    else:
+        to = lambda s, x: x * factor  # noqa: E731
+    value = _per_joint(path, column, to, values, specs)
+    speed = np.zeros_like(value) if v is None else v
+    tau = np.empty_like(value)
+    saturated = np.zeros(value.shape, dtype=bool)
     for j, spec in enumerate(specs):
-        tau[:, j] = spec.duty_to_torque(duty[:, j], v[:, j], voltage)
-    return tau, np.abs(duty) >= 1.0
+        try:
+            tau[:, j] = spec.reading_torque(reading, value[:, j], speed[:, j], voltage)
+        except DynamicsError as exc:
+            raise LogError(path, column, str(exc)) from exc
+        saturated[:, j] = spec.reading_saturated(reading, value[:, j])
+    return tau, saturated

@@ -19,20 +19,38 @@ from dataclasses import dataclass
 import numpy as np
 
 from dynamics.exceptions import DynamicsError, InvalidInput
-from dynamics.servo import LOAD_LIMIT, ServoSpec
+from dynamics.servo import ServoSpec
 
 from .exceptions import BadSample
 
-#: Torque reading field → (the reading it is, its raw → intermediate
-#: conversion's ServoSpec method or None for the identity, the intermediate's
-#: name in ``Recording.raw``).
+#: Torque reading field → (the reading it is, what the field holds: the
+#: register (``ServoSpec.register_value``), ROS ``MotorState.load`` or the
+#: value in SI; the value's name in ``Recording.raw``).
 TORQUE_FIELDS = {
-    "load": ("load", "ros_load_to_fraction", "load_fraction"),
-    "load_register": ("load", "load_register_to_fraction", "load_fraction"),
-    "current": ("current", None, "current"),
-    "current_register": ("current", "current_register_to_amps", "current"),
-    "pwm_register": ("pwm", "pwm_register_to_duty", "duty"),
+    "load": ("load", "ros", "load_fraction"),
+    "load_register": ("load", "register", "load_fraction"),
+    "current": ("current", "si", "current"),
+    "current_register": ("current", "register", "current"),
+    "pwm_register": ("pwm", "register", "duty"),
 }
+
+
+def register_field(reading: str) -> str:
+    """The :data:`TORQUE_FIELDS` field of a reading's register."""
+    return next(
+        f
+        for f, (r, held, _) in TORQUE_FIELDS.items()
+        if r == reading and held == "register"
+    )
+
+
+def _value_of(servo: ServoSpec, reading: str, held: str):
+    """The conversion of a field's entries to the reading's value."""
+    if held == "register":
+        return lambda raw: servo.register_value(reading, raw)
+    if held == "ros":
+        return servo.ros_load_to_fraction
+    return _finite_column
 
 
 @dataclass(frozen=True)
@@ -106,48 +124,34 @@ def decode_readings(
                 bad[k] = True
         return out
 
-    reading, raw_to, _ = TORQUE_FIELDS[field_name]
+    reading, held, _ = TORQUE_FIELDS[field_name]
     saturated = np.zeros((n, nq), dtype=bool)
     for j, servo in enumerate(servos):
         q[:, j] = column(servo.ticks_to_rad, f"position_ticks[{j}]", ticks[:, j])
         load_name = f"{field_name}[{j}]"
-        if reading not in servo.readings:
-            raise BadSample(
-                0,
-                load_name,
-                None,
-                f"the {servo.name} reports {', '.join(servo.readings)}, not {reading}",
-            )
-        if raw_to is None:
-            fraction[:, j] = column(lambda x: _finite_column(x), load_name, loads[:, j])
-        else:
-            fraction[:, j] = column(getattr(servo, raw_to), load_name, loads[:, j])
+        try:
+            servo.check_reading(reading)
+        except InvalidInput as exc:
+            raise BadSample(0, load_name, None, exc.reason) from None
+        fraction[:, j] = column(_value_of(servo, reading, held), load_name, loads[:, j])
         if speeds is not None:
             speed[:, j] = column(
                 servo.speed_register_to_rad_s, f"speed_register[{j}]", speeds[:, j]
             )
         elif velocity is not None:
             speed[:, j] = velocity[:, j]
+        elif reading == "pwm":
+            raise BadSample(
+                0, load_name, None, "a PWM reading needs the speed (back-EMF)"
+            )
+
+        def torque(value, w, volts, servo=servo):
+            return servo.reading_torque(reading, value, w, volts)
+
         # the supply is per sample too: a bad one drops its sample, named by
         # the reading it scales
-        if reading == "load":
-            tau[:, j] = column(
-                servo.fraction_to_torque, load_name, fraction[:, j], volts
-            )
-            saturated[:, j] = np.abs(fraction[:, j]) >= LOAD_LIMIT
-        elif reading == "current":
-            tau[:, j] = column(servo.current_to_torque, load_name, fraction[:, j])
-            limit = servo.current_limit * servo.current_unit
-            saturated[:, j] = np.abs(fraction[:, j]) >= limit * (1 - 1e-12)
-        else:
-            if speeds is None and velocity is None:
-                raise BadSample(
-                    0, load_name, None, "a PWM reading needs the speed (back-EMF)"
-                )
-            tau[:, j] = column(
-                servo.duty_to_torque, load_name, fraction[:, j], speed[:, j], volts
-            )
-            saturated[:, j] = np.abs(fraction[:, j]) >= 1.0
+        tau[:, j] = column(torque, load_name, fraction[:, j], speed[:, j], volts)
+        saturated[:, j] = servo.reading_saturated(reading, fraction[:, j])
     for k in np.flatnonzero(~np.isfinite(t)):
         dropped.append((int(k), "t", "NaN or inf"))
         bad[k] = True

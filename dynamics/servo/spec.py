@@ -161,16 +161,11 @@ class ServoSpec:
 
     def _register(self, value, argument: str, quantity: str, upper: int):
         """Validate integer register values in [0, upper]; return int64 array."""
-        arr, scalar = _to_array(value, argument)
-        if arr.dtype.kind == "f":
-            _finite(arr, argument)
-            bad = arr != np.floor(arr)
-            if bad.any():
-                raise InvalidInput(argument, _first(arr, bad), "must be an integer")
+        arr, scalar = self._register_any(value, argument)
         bad = (arr < 0) | (arr > upper)
         if bad.any():
             raise ServoRangeError(self.name, quantity, _first(arr, bad), 0, upper)
-        return arr.astype(np.int64), scalar
+        return arr, scalar
 
     def _check_fraction(self, arr: np.ndarray, quantity: str) -> None:
         """Reject fractions the Present Load register cannot represent."""
@@ -306,7 +301,9 @@ class ServoSpec:
                 raise InvalidInput(argument, _first(arr, bad), "must be an integer")
         return arr.astype(np.int64), scalar
 
-    def _needs(self, reading: str) -> None:
+    def check_reading(self, reading: str) -> None:
+        """Raise :class:`InvalidInput` unless the servo reports ``reading``
+        (``"load"``, ``"current"`` or ``"pwm"``), naming what it reports."""
         if reading not in self.readings:
             raise InvalidInput(
                 "reading",
@@ -323,7 +320,7 @@ class ServoSpec:
 
         raw: The register [counts].
         """
-        self._needs("current")
+        self.check_reading("current")
         if self.protocol == 2:
             arr, scalar = self._signed(
                 raw, "raw", "Present Current", 16, self.current_limit
@@ -345,7 +342,7 @@ class ServoSpec:
     def amps_to_current_register(self, amps):
         """Present Current [counts] (numpy int64, nearest) for a current [A],
         clipped at the register's limit as the servo's reading is."""
-        self._needs("current")
+        self.check_reading("current")
         arr, scalar = _finite(amps, "amps")
         counts = np.clip(
             np.rint(arr / self.current_unit), -self.current_limit, self.current_limit
@@ -359,13 +356,13 @@ class ServoSpec:
         raw: A signed 16-bit count (signed or the unsigned word), |raw| ≤
             :attr:`pwm_limit` (885 counts = 100 % on the X series).
         """
-        self._needs("pwm")
+        self.check_reading("pwm")
         arr, scalar = self._signed(raw, "raw", "Present PWM", 16, self.pwm_limit)
         return _out(arr / self.pwm_limit, scalar)
 
     def duty_to_pwm_register(self, duty):
         """Present PWM [counts] (numpy int64, nearest) for a duty in [−1, 1]."""
-        self._needs("pwm")
+        self.check_reading("pwm")
         arr, scalar = _finite(duty, "duty")
         bad = np.abs(arr) > 1.0
         if bad.any():
@@ -378,7 +375,7 @@ class ServoSpec:
 
         amps: Motor current [A], servo sense.
         """
-        self._needs("current")
+        self.check_reading("current")
         arr, scalar = _finite(amps, "amps")
         return _out(arr * self.torque_constant, scalar)
 
@@ -390,7 +387,7 @@ class ServoSpec:
         voltage: Supply [V], > 0 (outside the datasheet's operating range a
             warning names it: a bench may run a servo beyond its rating).
         """
-        self._needs("pwm")
+        self.check_reading("pwm")
         d, scalar_d = _finite(duty, "duty")
         w, scalar_w = _finite(speed, "speed")
         v, scalar_v = _finite(voltage, "voltage")
@@ -402,13 +399,51 @@ class ServoSpec:
     def torque_to_duty(self, torque, speed, voltage):
         """The PWM duty [-] that gives ``torque`` [N·m] at ``speed`` [rad/s]
         and ``voltage`` [V] (inverse of :meth:`duty_to_torque`, unbounded)."""
-        self._needs("pwm")
+        self.check_reading("pwm")
         tau, scalar_t = _finite(torque, "torque")
         w, scalar_w = _finite(speed, "speed")
         v, scalar_v = _finite(voltage, "voltage")
         self._check_supply(v)
         kt, r = self.torque_constant, self.resistance
         return _out((tau * r / kt + kt * w) / v, scalar_t and scalar_w and scalar_v)
+
+    def register_value(self, reading: str, raw):
+        """What a torque register holds: Present Load as a fraction of stall
+        torque, Present Current in [A], Present PWM as a duty [-]."""
+        self.check_reading(reading)
+        convert = {
+            "load": self.load_register_to_fraction,
+            "current": self.current_register_to_amps,
+            "pwm": self.pwm_register_to_duty,
+        }[reading]
+        return convert(raw)
+
+    def reading_torque(self, reading: str, value, speed=0.0, voltage=None):
+        """Uncalibrated torque [N·m], servo sense, of a reading's value: a
+        load fraction (of the stall torque at ``voltage``), a current [A], or
+        a PWM duty (the DC motor model at ``speed`` [rad/s] and ``voltage``).
+
+        voltage: Supply [V]; ``None``: :attr:`rated_voltage`.
+        """
+        self.check_reading(reading)
+        volts = self.rated_voltage if voltage is None else voltage
+        if reading == "load":
+            return self.fraction_to_torque(value, volts)
+        if reading == "current":
+            return self.current_to_torque(value)
+        return self.duty_to_torque(value, speed, volts)
+
+    def reading_saturated(self, reading: str, value) -> np.ndarray:
+        """Where a reading's value (as :meth:`reading_torque` takes it) sits
+        at its register's end: the torque is then only bounded."""
+        self.check_reading(reading)
+        limit = {
+            "load": LOAD_LIMIT,
+            "current": (self.current_limit or 0) * (self.current_unit or 0.0),
+            "pwm": 1.0,
+        }[reading]
+        # the end value itself, allowing for its rounding through the units
+        return np.abs(np.asarray(value, dtype=float)) >= limit * (1 - 1e-12)
 
     def _check_supply(self, volts: np.ndarray) -> None:
         bad = volts <= 0
@@ -431,7 +466,7 @@ class ServoSpec:
 
         raw: Present Load (address 40, protocol 1.0) in [counts], 0–2047.
         """
-        self._needs("load")
+        self.check_reading("load")
         arr, scalar = self._register(raw, "raw", "Present Load", 2047)
         magnitude = (arr & _LOAD_MAGNITUDE_MASK) / 1024
         fraction = np.where(arr & _LOAD_SIGN_BIT, -magnitude, magnitude)
@@ -445,7 +480,7 @@ class ServoSpec:
         fraction: Fraction of stall torque [-], |fraction| <= 1023/1024,
             negative for CW (servo sense).
         """
-        self._needs("load")
+        self.check_reading("load")
         arr, scalar = _finite(fraction, "fraction")
         self._check_fraction(arr, "load fraction")
         magnitude = np.rint(np.abs(arr) * 1024).astype(np.int64)
@@ -462,7 +497,7 @@ class ServoSpec:
 
         load: The message's ``load`` field [-], |load| <= 1023/1024.
         """
-        self._needs("load")
+        self.check_reading("load")
         arr, scalar = _finite(load, "load")
         self._check_fraction(arr, "ROS load")
         return _out(arr, scalar)
@@ -492,7 +527,7 @@ class ServoSpec:
         fraction: Fraction of stall torque [-], servo sense.
         voltage: Supply voltage in [V].
         """
-        self._needs("load")
+        self.check_reading("load")
         arr, stall, scalar = self._broadcast(fraction, "fraction", voltage)
         return _out(arr * stall, scalar)
 
@@ -502,6 +537,6 @@ class ServoSpec:
         torque: Torque in [N·m], servo sense.
         voltage: Supply voltage in [V].
         """
-        self._needs("load")
+        self.check_reading("load")
         arr, stall, scalar = self._broadcast(torque, "torque", voltage)
         return _out(arr / stall, scalar)
