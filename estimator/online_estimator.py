@@ -10,8 +10,8 @@ the function's.
 
 from __future__ import annotations
 
+import math
 import weakref
-from dataclasses import replace
 
 import numpy as np
 
@@ -31,6 +31,11 @@ from .online_step import build_step_function
 from .online_tuning import OnlineTuning, step_parameters
 from .payload_estimate import PayloadEstimate
 from .recording import HOVER_VECTOR, check_arm
+
+#: Where the mass, centre of mass and their stds sit in the step's output.
+_HELD = (*range(OUTPUT.theta.start, OUTPUT.theta.stop),) + (
+    *range(OUTPUT.std.start, OUTPUT.std.stop),
+)
 
 _FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -184,7 +189,7 @@ class OnlineEstimator:
         self._state[:] = initial_state(self._params, self._nq)
         self._input[:] = np.nan  # a flagged step reports the state as it is
         self._evaluate()
-        self._held: np.ndarray | None = None  # (m, c, σm, σc) once valid
+        self._held: list[float] | None = None  # (m, c, σm, σc) once valid
         self._last = self._estimate(self._output.tolist(), ())
 
     def update(self, t, q, tau, v=None, a=None, base=None) -> PayloadEstimate:
@@ -258,41 +263,40 @@ class OnlineEstimator:
         names = self._names.get(bits)
         if names is None:
             names = self._names[bits] = event_names(bits)
-        self._last = self._hold(self._estimate(values, names))
+        names = self._hold(values, names)
+        self._last = self._estimate(values, names)
         return self._last
 
-    def _hold(self, estimate: PayloadEstimate) -> PayloadEstimate:
+    def _hold(self, values: list, names: tuple[str, ...]) -> tuple[str, ...]:
         """Once an estimate has been valid, never NaN again where it was
-        known: a component the step leaves undetermined (a change reset the
-        filter) holds its last finite value, and ``events`` says ``held``
-        (``valid`` is the step's). A component never determined (not
-        identifiable from the poses seen) stays NaN."""
-        values = np.r_[estimate.mass, estimate.com, estimate.mass_std, estimate.com_std]
-        if self._held is None:
-            if not estimate.valid:
-                return estimate
-            self._held = np.full(values.shape, np.nan)
-        finite = np.isfinite(values)
-        self._held[finite] = values[finite]
-        filled = ~finite & np.isfinite(self._held)
-        if not filled.any():
-            return estimate
-        values[filled] = self._held[filled]
-        return replace(
-            estimate,
-            mass=float(values[0]),
-            com=values[1:4],
-            mass_std=float(values[4]),
-            com_std=values[5:8],
-            events=(*estimate.events, "held"),
-        )
+        known: a component of ``values`` (the step's output, as a list: it is
+        filled in place) the step leaves undetermined (a change reset the
+        filter) holds its last finite value, and the returned ``names`` say
+        ``held`` (``valid`` is the step's). A component never determined (not
+        identifiable from the poses seen) stays NaN. Plain floats: this runs
+        at every update."""
+        held = self._held
+        if held is None:
+            if not values[OUTPUT.valid] > 0.5:
+                return names
+            held = self._held = [math.nan] * len(_HELD)
+        filled = False
+        for i, k in enumerate(_HELD):
+            if math.isfinite(values[k]):
+                held[i] = values[k]
+            elif math.isfinite(held[i]):
+                values[k] = held[i]
+                filled = True
+        return (*names, "held") if filled else names
 
     def _reject(self, bit: int) -> PayloadEstimate:
         """A sample the function cannot be fed: run it as all-NaN, rename."""
         self._input[:] = np.nan
         self._evaluate()  # flags it: state unchanged but for n_flagged
         np.copyto(self._state, self._next)
-        self._last = self._hold(self._estimate(self._output.tolist(), event_names(bit)))
+        values = self._output.tolist()
+        names = self._hold(values, event_names(bit))
+        self._last = self._estimate(values, names)
         return self._last
 
     @staticmethod
