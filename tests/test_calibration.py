@@ -231,5 +231,7 @@ def test_the_calibrations_own_error_widens_the_batch_sigma(arm, result):
     assert with_bias.mass_std > without.mass_std
     # a 0.02 N·m bias at a ~0.15 m lever of 9.81 m/s²: some 10 g of mass
     assert with_bias.mass_std > 0.005
-    for cal in result.calibrations.values():
-        assert cal.bias_std is None or cal.bias_std >= 0
+    # calibrate's own figure: what the held-out error exceeds the in-sample by
+    own = np.sqrt(np.maximum(result.cv_rms**2 - result.residual_rms**2, 0.0))
+    got = [c.bias_std for c in result.calibrations.values()]
+    np.testing.assert_allclose(got, own)

@@ -10,7 +10,7 @@ import pytest
 from estimator_data import static_recording
 
 from cosim.cli import main
-from dynamics import AX18A, MX28, Payload, example_robot_data_urdf
+from dynamics import AX18A, MX28, ArmModel, Payload, example_robot_data_urdf
 from estimator import CalibrationResult, Recording
 
 
@@ -156,9 +156,13 @@ def test_fit_prints_json_or_csv_takes_a_window_and_exits_1_when_invalid(
     header, row = capsys.readouterr().out.splitlines()
     assert header.startswith("mass_kg,mass_std_kg,com_x_m")
     assert float(row.split(",")[0]) == pytest.approx(0.2, rel=1e-6)
-    # one pose alone leaves the mass undetermined: not valid, exit status 1
-    first = rec.t[0] + 1e-9
-    assert main(["fit", path, "--stop", str(first), "--noise-std", "0.001"]) in (1, 2)
+    # a load change inside the recording: no valid single estimate, status 1
+    heavier = static_recording(paper_arm, [(45, 45), (30, 60), (90, 0)], Payload(0.35))
+    half = len(rec) // 2
+    tau = np.r_[rec.tau[:half], heavier.tau[half:]]
+    Recording(t=rec.t, q=rec.q, tau=tau).save(tmp_path / "changed.npz")
+    assert main(["fit", str(tmp_path / "changed.npz"), "--noise-std", "0.001"]) == 1
+    capsys.readouterr()
     assert main(["fit", path, "--start", "1e9"]) == 2
     assert "no samples" in capsys.readouterr().err
 
@@ -172,15 +176,20 @@ def test_version():
 @pytest.mark.slow  # a simulated grasp and a figure
 def test_skyscale_online_runs_the_estimator_over_a_recording(tmp_path, capsys):
     from cosim import Scenario, Stage, simulate
+    from cosim.evaluation import fit_calibration
 
     stages = (Stage("empty", 3.0, (45, 45)), Stage("grasp", 3.0, (45, 45), 0.2))
     simulate(Scenario("grasp", stages), seed=2).save(tmp_path / "run.npz")
+    fit_calibration(ArmModel.from_urdf()).save(tmp_path / "cal.json")  # demo's
     table, figure = tmp_path / "online.csv", tmp_path / "online.png"
     argv = ["online", str(tmp_path / "run.npz"), "--com", "0,0,0"]
-    code = main([*argv, "--csv", str(table), "--plot", str(figure)])
+    argv += ["--calibration", str(tmp_path / "cal.json")]
+    assert main([*argv, "--csv", str(table), "--plot", str(figure)]) == 0  # valid
     out = capsys.readouterr().out
-    assert code in (0, 1) and "load changes detected" in out
-    assert "grasp" in out  # the change at the grasp, with its time
+    # the one load change, the grasp at 3 s, seen within a read or two
+    assert "1 load changes detected" in out
+    (change,) = [line for line in out.splitlines() if "grasp" in line]
+    assert 3.0 <= float(change.split()[0]) <= 3.1
     lines = table.read_text().splitlines()
     assert lines[0].startswith("t_s,mass_kg") and len(lines) == 1 + 300
     assert figure.read_bytes()[:4] == b"\x89PNG"

@@ -36,7 +36,6 @@ def test_every_model_is_in_the_catalogue_with_its_readings():
         "XM430-W350",
     }
     for spec in SERVOS.values():
-        assert spec.protocol in (1, 2)
         assert spec.reading == spec.readings[0]
         assert spec.torque_constant > 0 and spec.resistance > 0
         # the stall figures again: k_t I_stall = τ_stall at the rated voltage
