@@ -17,18 +17,12 @@ import time
 import warnings
 from pathlib import Path
 
+from bench_xl330 import COLUMNS, ROOT  # the BAM logs' columns, run beside it
+
 from dynamics import ArmModel
 from estimator import BatchEstimator, read_log
 
-ROOT = Path(__file__).resolve().parents[1]
 LOG = ROOT / "tests" / "data" / "bam-xl330" / "sin_sin_kp100.json"
-COLUMNS = {
-    "t": "timestamp",
-    "q": "position",
-    "v": "speed",
-    "pwm": "load",
-    "voltage": "input_volts",
-}
 
 
 def _median(run, repeats: int = 5) -> float:
