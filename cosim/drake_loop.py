@@ -84,7 +84,6 @@ class ArmSystem(LeafSystem):
         self._pending = False  # a read awaits its estimate
         self.run = ArmSimulation(scenario, arm, servo, seed, STEP, on_read=self._read)
         self.link = UavLink(scenario, coupling, self.run, kept, feed_forward)
-        self.settle = scenario.settle
         self._base = None
         self._uav = self.DeclareVectorInputPort("uav", len(coupling.output_names))
         self._estimate = (

@@ -234,11 +234,10 @@ class ArmSimulation:
         self.plant = ArmPlant(_with_rotor_inertia(arm, servos))
         self.controller = ServoController(servos)
         self.specs = specs = [s.spec for s in servos]
-        self.coulomb = np.array([s.coulomb for s in servos])
-        self.stiction = np.array([s.stiction for s in servos])
-        self.viscous = np.array([s.viscous for s in servos])
         # friction_step takes lists as they are (it works in plain floats)
-        self._coulomb, self._stiction = self.coulomb.tolist(), self.stiction.tolist()
+        self.coulomb = [float(s.coulomb) for s in servos]
+        self.stiction = [float(s.stiction) for s in servos]
+        self.viscous = np.array([s.viscous for s in servos])
         self.deg_per_tick = np.array([s.deg_per_tick for s in specs])
         self.centre = np.array([s.centre_tick for s in specs])
         self.goals = [
@@ -325,7 +324,7 @@ class ArmSimulation:
         mass, rhs = self.plant.dynamics(q, v, base)
         viscous = self.viscous * v
         friction, v_next, held = friction_step(
-            mass, rhs + motor - viscous, v, step, self._coulomb, self._stiction
+            mass, rhs + motor - viscous, v, step, self.coulomb, self.stiction
         )
         self.history.append(
             _Step(

@@ -136,7 +136,7 @@ class UavLink:
         fed: str,
     ) -> None:
         arm = run.arm
-        self.scenario, self.coupling, self.plant = scenario, coupling, run.plant
+        self.coupling, self.plant = coupling, run.plant
         self.estimator, self.fed = estimator, fed
         self.mass_properties = arm.casadi_twin().mass_properties
         self._hanging_at: tuple | None = None  # (told payload, q [rad])
