@@ -4,19 +4,24 @@
 16 XL330 logs (default ``../shared/data/bam-xl330``; two of them ship in
 ``tests/data/bam-xl330``, Apache-2.0) with :func:`estimator.read_log`, on
 ``tests/data/pendulum.urdf`` with the BAM armature (0.0018 kg·m², their
-identified model m1), fits a friction model on the moving samples
-(|ω| > 0.05 rad/s) of the calibration logs (``sin_sin`` and ``up_and_down``,
-every P gain) with the known 0.49 kg, and weighs the others (``lift_and_drop``,
-``sin_time_square``) by least squares on the calibrated torques. Two models:
+identified model M1), and weighs the known 0.49 kg at 0.10 m the way a user
+would: ``calibrate(moving=True, friction=...)`` on the calibration logs
+(``sin_sin`` and ``up_and_down``) with the known load, then
+``BatchEstimator(com=(0, 0, 0))`` and ``OnlineEstimator(com=(0, 0, 0))`` on
+the others (``lift_and_drop``, ``sin_time_square``). Three ways:
 
-* Coulomb–viscous (BAM m1's family): τ = g·r + o − c·sign(ω) − b·ω;
-* plus load-dependent friction (m3's family): the Coulomb term grows with
-  the gearbox torque, c + c_L |τ|.
+* every P gain calibrated together, for both friction families
+  (``coulomb``: BAM M1, ``load``: their M3, the friction growing with the
+  gears' torque);
+* calibrated per P gain (the servo settings of the log weighed);
+* the online estimator against the batch fit on every log, with the change
+  events it raised (the load is constant throughout).
 
-Both are fitted as the readings regressed on the model's torque (the model's
-torque is exact given the known load; the readings carry the noise: the other
-way round the noise would shrink the gain). Target: |error| ≤ 3 % with a σ
-that covers it. Prints each log's mass and error, and the mean |error|.
+Last, what no friction model can take out: per log, the torque the known
+load needs against the torque the reading gives through the DC motor model
+(kt, R of BAM M1), fitted as one factor on the sliding samples with Coulomb
+and viscous terms free. Targets: |error| ≤ 3 % with |error| ≤ 2σ; the online
+estimate within 2 % of the batch fit, no change event.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from dynamics import ArmModel, Payload
-from estimator import read_log
+from estimator import BatchEstimator, OnlineEstimator, calibrate, read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = {
@@ -41,99 +46,98 @@ COLUMNS = {
 }
 ARMATURE = 0.0018141672784458866  # [kg·m²], bam-params/xl330/m1.json
 MASS = 0.49  # [kg] at 0.10 m
-MOVING = 0.05  # [rad/s]
 CALIBRATION = ("sin_sin", "up_and_down")
+SLIDING = 0.1  # [rad/s], as estimator.segments.REST_SPEED
 
 
-def _log(path: Path, arm: ArmModel):
-    meta = json.loads(path.read_text())
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the bench's 7.3 V is above the rating
-        rec = read_log(path, ["XL330"], COLUMNS, cutoff=8.0)
-    enabled = np.array([e["torque_enable"] for e in meta["entries"]], dtype=bool)
-    rec = rec.select(enabled)
-    arm_alone = np.array(
-        [
-            arm.joint_torques(q, v, a)[0]
-            for q, v, a in zip(rec.q, rec.v, rec.a, strict=True)
-        ]
-    )
-    per_kg = (
-        np.array(
-            [
-                arm.joint_torques(q, v, a, payload=Payload(1.0))[0]
-                for q, v, a in zip(rec.q, rec.v, rec.a, strict=True)
-            ]
-        )
-        - arm_alone
-    )
-    moving = np.abs(rec.v[:, 0]) > MOVING
-    return meta, rec.tau[moving, 0], rec.v[moving, 0], arm_alone[moving], per_kg[moving]
-
-
-def _fit(logs, load_dependent: bool):
-    reading = np.concatenate([x[1] for x in logs])
-    speed = np.concatenate([x[2] for x in logs])
-    model = np.concatenate([x[3] + MASS * x[4] for x in logs])
-    side = np.sign(speed)
-    columns = [model, np.ones_like(model), side, speed]
-    if load_dependent:
-        columns.append(side * np.abs(model))
-    coef, *_ = np.linalg.lstsq(np.column_stack(columns), reading, rcond=None)
-    gain = 1.0 / coef[0]
-    offset, coulomb, viscous = -coef[1] * gain, coef[2] * gain, coef[3] * gain
-    load = coef[4] * gain if load_dependent else 0.0
-    return gain, offset, coulomb, viscous, load
-
-
-def _weigh(log, cal):
-    _, reading, speed, arm_alone, per_kg = log
-    gain, offset, coulomb, viscous, load = cal
-    side = np.sign(speed)
-    y = gain * reading + offset - side * coulomb - viscous * speed
-    tau = y / (1.0 + side * load * np.sign(y))  # the load-dependent term inverted
-    target = tau - arm_alone
-    mass = per_kg @ target / (per_kg @ per_kg)
-    residual = target - mass * per_kg
-    std = np.std(residual) / np.sqrt(per_kg @ per_kg)  # white-noise σ (optimistic)
-    return mass, std
-
-
-def _product(files, arm) -> None:
-    """skyscale's own path: calibrate(moving=True), then the batch fit."""
-    from estimator import BatchEstimator, calibrate
-
+def _runs(files):
     runs = []
     for path in files:
         meta = json.loads(path.read_text())
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+            warnings.simplefilter("ignore")  # the bench's 7.3 V is above the rating
             rec = read_log(path, ["XL330"], COLUMNS, cutoff=8.0)
         enabled = np.array([e["torque_enable"] for e in meta["entries"]], dtype=bool)
         runs.append((meta, rec.select(enabled)))
-    train = [r for m, r in runs if m["trajectory"] in CALIBRATION]
-    result = calibrate(arm, train, [MASS] * len(train), moving=True)
-    cal = result.calibrations["joint1"]
-    print(
-        f"skyscale (calibrate(moving=True), BatchEstimator): gain {cal.gain:.3f}, "
-        f"Coulomb {cal.coulomb:.4f} N·m, viscous {cal.damping:.4f} N·m·s/rad, "
-        f"band ±{cal.friction:.3f} N·m, noise {result.noise_std[0]:.3f} N·m"
-    )
-    errors = []
-    for meta, rec in runs:
-        if meta["trajectory"] in CALIBRATION:
-            continue
-        fit = BatchEstimator(
-            arm, result, com=(0.0, 0.0, 0.0), noise_std=result.noise_std
-        ).fit(rec)
-        err = (fit.mass - MASS) / MASS
-        errors.append(abs(err))
-        print(
-            f"  {meta['trajectory']:<16} kp {meta['kp']:>3}: {fit.mass:.3f} ± "
-            f"{fit.mass_std:.3f} kg ({100 * err:+5.1f} %, "
-            f"{abs(fit.mass - MASS) / fit.mass_std:5.1f} σ), valid {fit.valid}"
+    return runs
+
+
+def _weigh(arm, runs, friction: str, same_gain: bool) -> None:
+    errors, covered, beyond = [], 0, 0
+    gains = sorted({m["kp"] for m, _ in runs}) if same_gain else [None]
+    for kp in gains:
+        train = [
+            r
+            for m, r in runs
+            if m["trajectory"] in CALIBRATION and kp in (None, m["kp"])
+        ]
+        result = calibrate(
+            arm, train, [MASS] * len(train), moving=True, friction=friction
         )
-    print(f"  mean |error| {100 * np.mean(errors):.1f} %  (target ≤ 3 % on every log)")
+        cal = result.calibrations["joint1"]
+        if kp is None or kp == gains[0]:
+            print(
+                f"  calibration ({'P gain ' + str(kp) if kp else 'all P gains'}): "
+                f"gain {cal.gain:.3f} ± {100 * cal.gain_std:.0f} %, Coulomb "
+                f"{cal.coulomb:.4f} N·m, viscous {cal.damping:.4f} N·m·s/rad, "
+                f"load {cal.load_friction:.3f}, band ±{cal.friction:.3f} N·m, "
+                f"noise {result.noise_std[0]:.3f} N·m"
+            )
+        for meta, rec in runs:
+            if meta["trajectory"] in CALIBRATION or kp not in (None, meta["kp"]):
+                continue
+            fit = BatchEstimator(arm, result, com=(0.0, 0.0, 0.0)).fit(rec)
+            err, sigmas = (fit.mass - MASS) / MASS, abs(fit.mass - MASS) / fit.mass_std
+            errors.append(abs(err))
+            covered += sigmas <= 2
+            beyond += fit.valid and sigmas > 3
+            print(
+                f"    {meta['trajectory']:<16} kp {meta['kp']:>3}: {fit.mass:.3f} ± "
+                f"{fit.mass_std:.3f} kg ({100 * err:+5.1f} %, {sigmas:4.1f} σ), "
+                f"valid {fit.valid}"
+            )
+    print(
+        f"    mean |error| {100 * np.mean(errors):.1f} % (target ≤ 3 %); |error| ≤ 2σ "
+        f"on {covered}/{len(errors)}; valid beyond 3σ: {beyond}"
+    )
+
+
+def _online(arm, runs) -> None:
+    train = [r for m, r in runs if m["trajectory"] in CALIBRATION]
+    result = calibrate(arm, train, [MASS] * len(train), moving=True, friction="load")
+    within, events = 0, 0
+    for meta, rec in runs:
+        batch = BatchEstimator(arm, result, com=(0.0, 0.0, 0.0)).fit(rec)
+        online = OnlineEstimator(arm, result, com=(0.0, 0.0, 0.0)).run(rec)
+        changes = sum("change" in e.events for e in online)
+        gap = (online[-1].mass - batch.mass) / batch.mass
+        within += abs(gap) <= 0.02
+        events += changes
+        print(
+            f"    {meta['trajectory']:<16} kp {meta['kp']:>3}: batch {batch.mass:.3f}"
+            f" kg, online {online[-1].mass:.3f} kg ({100 * gap:+5.1f} %), "
+            f"{changes} change events"
+        )
+    print(
+        f"    online within 2 % of batch on {within}/{len(runs)} logs; "
+        f"change events: {events} (target 0)"
+    )
+
+
+def _torque_factor(arm, runs) -> None:
+    """Per log: the needed torque over the reading's, one factor [-]."""
+    for meta, rec in runs:
+        needed = np.array(
+            [
+                arm.joint_torques(q, v, a, payload=Payload(MASS))[0]
+                for q, v, a in zip(rec.q, rec.v, rec.a, strict=True)
+            ]
+        )
+        moving = np.abs(rec.v[:, 0]) > SLIDING
+        v = rec.v[moving, 0]
+        design = np.column_stack([rec.tau[moving, 0], -np.sign(v), -v])
+        (factor, *_), *_ = np.linalg.lstsq(design, needed[moving], rcond=None)
+        print(f"    {meta['trajectory']:<16} kp {meta['kp']:>3}: {factor:.2f}")
 
 
 def main() -> None:
@@ -148,29 +152,16 @@ def main() -> None:
     arm = ArmModel.from_urdf(
         ROOT / "tests" / "data" / "pendulum.urdf", "mount", "tip", armature=[ARMATURE]
     )
-    _product(files, arm)
-    logs = [_log(f, arm) for f in files]
-    train = [x for x in logs if x[0]["trajectory"] in CALIBRATION]
-    test = [x for x in logs if x[0]["trajectory"] not in CALIBRATION]
-    for name, load_dependent in (("Coulomb-viscous", False), ("load-dependent", True)):
-        cal = _fit(train, load_dependent)
-        print(
-            f"{name}: gain {cal[0]:.3f}, offset {cal[1]:+.4f} N·m, "
-            f"Coulomb {cal[2]:.4f} N·m, viscous {cal[3]:.4f} N·m·s/rad, "
-            f"load {cal[4]:.3f}"
-        )
-        errors = []
-        for log in test:
-            mass, std = _weigh(log, cal)
-            err = (mass - MASS) / MASS
-            errors.append(abs(err))
-            print(
-                f"  {log[0]['trajectory']:<16} kp {log[0]['kp']:>3}: {mass:.3f} kg "
-                f"({100 * err:+5.1f} %, {abs(mass - MASS) / std:5.1f} σ)"
-            )
-        print(
-            f"  mean |error| {100 * np.mean(errors):.1f} %  (target ≤ 3 % on every log)"
-        )
+    runs = _runs(files)
+    for friction in ("coulomb", "load"):
+        print(f"friction={friction!r}, every P gain calibrated together:")
+        _weigh(arm, runs, friction, same_gain=False)
+    print("friction='load', calibrated at the P gain of the log weighed:")
+    _weigh(arm, runs, "load", same_gain=True)
+    print("online (friction='load', centre of mass known) against the batch fit:")
+    _online(arm, runs)
+    print("needed torque / reading's torque per log (one factor; kt, R of BAM M1):")
+    _torque_factor(arm, runs)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import yaml
 from dynamics import ArmModel, DynamicsError, Payload
 from dynamics.atomic_file import atomic_write
 from estimator import (
+    FRICTION_FAMILIES,
     BatchEstimator,
     CalibrationResult,
     EstimatorError,
@@ -290,12 +291,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         servos=servos,
         moving=args.moving,
         transient=args.transient,
+        friction=args.friction,
     )
     for name, cal in result.calibrations.items():
+        gain_error = "" if cal.gain_std is None else f" ± {100 * cal.gain_std:.1f} %"
+        load = f"  load friction {cal.load_friction:.3f}" if cal.load_friction else ""
         print(
-            f"{name:<12} gain {cal.gain:.4f}  direction {cal.direction:+d}  "
-            f"offset {cal.offset:+.4f} N·m  friction ±{cal.friction:.4f} N·m  "
-            f"damping {cal.damping:.4f} N·m·s/rad"
+            f"{name:<12} gain {cal.gain:.4f}{gain_error}  direction "
+            f"{cal.direction:+d}  offset {cal.offset:+.4f} N·m  friction "
+            f"±{cal.friction:.4f} N·m  coulomb {cal.coulomb:.4f} N·m  damping "
+            f"{cal.damping:.4f} N·m·s/rad{load}"
         )
     print(f"cross-validated RMS error per joint [N·m]: {np.round(result.cv_rms, 5)}")
     result.save(out)
@@ -662,6 +667,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fit on the samples where the joints slide (Coulomb and viscous "
         "friction): for runs that never hold still",
+    )
+    cal.add_argument(
+        "--friction",
+        choices=FRICTION_FAMILIES,
+        default="coulomb",
+        help="friction family: coulomb (Coulomb, and viscous with --moving; the "
+        "BAM authors' M1) or load (plus friction growing with the gears' "
+        "torque, their M3)",
     )
     cal.set_defaults(run=_cmd_calibrate)
 

@@ -15,8 +15,10 @@ from .exceptions import (
     LogError,
     NotEnoughData,
     RecordingFileError,
+    Undetermined,
 )
 from .log_reader import read_log
+from .moving_calibration import FRICTION_FAMILIES
 from .online_estimator import OnlineEstimator
 from .online_tuning import OnlineTuning
 from .paper_estimator import PaperEstimator, PaperOutput, PaperRun
@@ -24,6 +26,7 @@ from .payload_estimate import PARAMETERS, PayloadEstimate
 from .recording import Recording
 
 __all__ = [
+    "FRICTION_FAMILIES",
     "PARAMETERS",
     "BadSample",
     "BadShape",
@@ -40,6 +43,7 @@ __all__ = [
     "PayloadEstimate",
     "Recording",
     "RecordingFileError",
+    "Undetermined",
     "calibrate",
     "cramer_rao_bound",
     "read_bag",

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from dynamics import ArmModel
+from dynamics import ArmModel, InvalidInput
 from dynamics.servo import ServoCalibration
 
 from .batch_noise import Noise, held_variance, variance_floor, white_variance
@@ -26,6 +26,7 @@ from .payload_model import (
 from .point_mass_solver import point_mass_solver, solve_point_mass
 from .recording import Recording, check_arm
 from .segments import (
+    REST_SPEED,
     friction_segments,
     gls_chi2,
     gls_normal_equations,
@@ -157,6 +158,12 @@ class BatchEstimator:
         self.loss = loss
         self.huber_delta = float(huber_delta)
         self.fit_calibration = bool(fit_calibration)
+        loaded = [c.load_friction for c in self.calibrations if c.load_friction]
+        if self.fit_calibration and loaded:
+            # the load-dependent term makes the reading a non-linear function
+            # of the payload's torque: no linear gain to fit alongside
+            reason = "fit_calibration takes no load-dependent friction"
+            raise InvalidInput("calibration.load_friction", loaded[0], reason)
         self.valid_mass_std = float(valid_mass_std)
         self._fixed = np.r_[False, bounds[:, 0] == bounds[:, 1]]
         self._solver = None
@@ -229,7 +236,8 @@ class BatchEstimator:
         if self.fit_calibration:
             jitter = within_variance(self._signed_readings(data), windows)
         data = hold_static_poses(data, windows, readings=self.fit_calibration)
-        held = held_variance(self.calibrations, data.side_unknown, labels)
+        sliding = np.abs(data.velocity) > REST_SPEED
+        held = held_variance(self.calibrations, data.side_unknown, labels, sliding)
         reading_cal = data.calibrated(cals)
         rows = None
         if self.fit_calibration:
@@ -288,25 +296,32 @@ class BatchEstimator:
         rows_seen = (windows.max() + 1) * self.arm.nq if self.fit_calibration else None
         return self._estimate(x, status, data, residual, noise, usable, rows, rows_seen)
 
-    def _calibration_bias(self, info, sens, noise) -> np.ndarray:
+    def _calibration_bias(self, info, sens, noise, torque) -> np.ndarray:
         """What the calibration's own error does to the estimate: each
         joint's ``bias_std`` (:class:`ServoCalibration`, the calibration's
         cross-validated torque error) as a torque bias held over the whole
-        recording, pushed through the fit: Σ_j σ_j² d_j d_jᵀ with d_j the
-        estimate's response to a unit bias on joint j. Noise averages out
-        over samples; this does not, so it is what bounds the σ of a long
-        recording."""
-        bias = np.array([cal.bias_std or 0.0 for cal in self.calibrations])
+        recording, and its ``gain_std`` as the calibrated torque ``torque``
+        (N, nq) [N·m] off by a factor held as well, pushed through the fit:
+        Σ σ² d dᵀ with d the estimate's response to each such error on joint
+        j. Noise averages out over samples; these do not, so they are what
+        bound the σ of a long recording (a gain error's the more, the
+        heavier the load)."""
+        errors = []  # (joint, std, per-sample shape of the error)
+        for j, cal in enumerate(self.calibrations):
+            if cal.bias_std:
+                errors.append((j, cal.bias_std, np.ones(len(torque))))
+            if cal.gain_std and torque is not None:
+                errors.append((j, cal.gain_std, torque[:, j]))
         extra = np.zeros((sens.shape[2], sens.shape[2]))
-        if not bias.any():
+        if not errors:
             return extra
         inverse = np.linalg.pinv(info)
-        for j in np.flatnonzero(bias):
+        for j, std, shape in errors:
             unit = np.zeros(sens.shape[:2])
-            unit[:, j] = 1.0
+            unit[:, j] = shape
             _, response = gls_normal_equations(sens, unit, *noise.gls_terms())
             d = inverse @ response
-            extra += bias[j] ** 2 * np.outer(d, d)
+            extra += std**2 * np.outer(d, d)
         return extra
 
     def fit_segments(
@@ -454,7 +469,10 @@ class BatchEstimator:
         independent = residual.size if independent is None else independent
         dof = max(independent - int(mask_all.sum()), 1)
         chi2 = gls_chi2(residual, *noise.gls_terms())
-        cov = cov * max(1.0, chi2 / dof) + self._calibration_bias(info, sens, noise)
+        # a gain fitted here (rows) carries its own error: no gain_std then
+        torque = None if rows is not None else data.calibrated(self.calibrations)
+        cov = cov * max(1.0, chi2 / dof)
+        cov = cov + self._calibration_bias(info, sens, noise, torque)
         cov = mask_covariance(cov, mask_all, fixed)
         # an estimated value pinned at its box is no Gaussian estimate: its
         # covariance says nothing (m = 0, "no load", is an answer, though)

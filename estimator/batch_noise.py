@@ -16,10 +16,14 @@ import numpy as np
 from .segments import segment_rows, within_variance
 
 
-def held_variance(calibrations, unknown, labels) -> np.ndarray:
+def held_variance(calibrations, unknown, labels, sliding=None) -> np.ndarray:
     """Variance of the friction bias held per segment (G, nq) [N²·m²].
 
-    Uniform in each joint's band: ``friction²/3``. Where the friction's side
+    Uniform in each joint's band: ``friction²/3``, where the joint is at
+    rest: the band is what a stuck gear may hold. A sliding joint's friction
+    is the calibration's Coulomb and viscous terms, and what they leave is
+    the calibration's noise, so a segment in which the joint mostly slides
+    holds no band. Where the friction's side
     is unknown (a joint that does not slide under a shaking UAV, each such
     sample a segment of its own, :func:`~estimator.segments.friction_side`)
     the direction term is off: the Coulomb friction is on either side then,
@@ -30,11 +34,16 @@ def held_variance(calibrations, unknown, labels) -> np.ndarray:
         unknown: (N, nq) where the side is unknown
             (:attr:`~estimator.payload_model.RegressionData.side_unknown`).
         labels: (N,) friction segments (:func:`~estimator.segments.friction_segments`).
+        sliding: (N, nq) where the joint slides (``None``: nowhere).
     """
     friction = np.array([cal.friction for cal in calibrations])
     coulomb = np.array([cal.coulomb for cal in calibrations])
     unknown = segment_rows(np.asarray(unknown, dtype=float), labels) > 0.5
-    return friction**2 / 3 + unknown * coulomb**2
+    band = np.broadcast_to(friction**2 / 3, unknown.shape)
+    if sliding is not None:
+        slides = segment_rows(np.asarray(sliding, dtype=float), labels) > 0.5
+        band = np.where(slides, 0.0, band)
+    return band + unknown * coulomb**2
 
 
 def variance_floor(target) -> np.ndarray:

@@ -17,7 +17,8 @@ from dynamics.servo import (
     servo_spec,
 )
 
-from .exceptions import NotEnoughData
+from .exceptions import NotEnoughData, Undetermined
+from .moving_calibration import _LOAD_REASON, FRICTION_FAMILIES, calibrate_moving
 from .payload_model import point_mass_parameters, regression_data
 from .recording import Recording, check_arm
 from .segments import pose_groups, segment_rows, static_segments, within_variance
@@ -130,39 +131,54 @@ def _back_emf(arm: ArmModel, servos) -> np.ndarray:
     return np.array([spec.back_emf for spec in specs])
 
 
-def _fit_joint(reading: np.ndarray, model: np.ndarray, motion=None) -> ServoCalibration:
-    """Fit ``model ≈ slope·reading + offset − coulomb·motion`` over segments.
+def _fit_joint(
+    reading: np.ndarray, model: np.ndarray, motion=None, load: bool = False
+) -> ServoCalibration:
+    """Fit ``model ≈ slope·reading + offset − coulomb·motion`` over segments
+    (``load``: ``− load_friction·motion·|model|`` too).
 
     ``motion`` is each segment's mean friction side (the direction term's
-    sign, :func:`~estimator.segments.friction_side`); the Coulomb term is
-    kept where the segments were reached both ways and the data show it: a
-    positive coefficient beyond twice its standard error (else it is 0 and
-    the hysteresis stays in the band).
+    sign, :func:`~estimator.segments.friction_side`); the friction terms are
+    kept where the segments were reached both ways and the data show them:
+    a positive coefficient beyond twice its standard error (else it is 0 and
+    the hysteresis stays in the band). The model's torque is exact, so
+    ``|model|`` as a regressor adds no errors in variables.
     """
-    columns = [reading, np.ones_like(reading)]
-    use_motion = motion is not None and np.ptp(motion) > 0.5
-    if use_motion:
-        columns.append(-np.asarray(motion))
-    design = np.column_stack(columns)
-    coef, *_ = np.linalg.lstsq(design, model, rcond=None)
-    if use_motion:
-        dof = max(len(model) - 3, 1)
+    motion = None if motion is None else np.asarray(motion, dtype=float)
+    columns = {"slope": reading, "offset": np.ones_like(reading)}
+    if motion is not None and np.ptp(motion) > 0.5:
+        columns["coulomb"] = -motion
+        if load:
+            columns["load_friction"] = -motion * np.abs(model)
+    while True:
+        design = np.column_stack(list(columns.values()))
+        coef, *_ = np.linalg.lstsq(design, model, rcond=None)
+        dof = max(len(model) - design.shape[1], 1)
         sigma2 = np.sum((model - design @ coef) ** 2) / dof
-        std_error = np.sqrt(sigma2 * np.linalg.pinv(design.T @ design)[2, 2])
-        if not coef[2] > 2.0 * std_error:  # unseen, or unphysical (< 0)
-            return _fit_joint(reading, model)
-    slope, offset = coef[0], coef[1]
-    coulomb = float(coef[2]) if use_motion else 0.0
+        std_error = np.sqrt(sigma2 * np.diag(np.linalg.pinv(design.T @ design)))
+        weak = [
+            k
+            for k, c, e in zip(columns, coef, std_error, strict=True)
+            if k in ("coulomb", "load_friction") and not c > 2.0 * e
+        ]  # unseen, or unphysical (< 0)
+        if not weak:
+            break
+        del columns[weak[-1]]
+    coef = dict(zip(columns, coef, strict=True))
+    slope, offset = coef["slope"], coef["offset"]
     if slope == 0.0 or not np.isfinite(slope):
         raise NotEnoughData(2, 1, "the readings do not vary: the gain is undetermined")
-    fitted = slope * reading + offset - (coulomb * motion if use_motion else 0.0)
+    if not coef.get("load_friction", 0.0) < 1.0:
+        raise Undetermined("load_friction", coef["load_friction"], _LOAD_REASON)
+    fitted = design @ np.array(list(coef.values()))
     friction = float(np.quantile(np.abs(model - fitted), FRICTION_QUANTILE))
     return ServoCalibration(
         gain=abs(float(slope)),
         offset=float(offset),
         friction=friction,
         direction=1 if slope > 0 else -1,
-        coulomb=coulomb,
+        coulomb=float(coef.get("coulomb", 0.0)),
+        load_friction=float(coef.get("load_friction", 0.0)),
     )
 
 
@@ -174,6 +190,7 @@ def calibrate(
     *,
     moving: bool = False,
     transient: float = TRANSIENT,
+    friction: str = "coulomb",
 ) -> CalibrationResult:
     """Fit each joint's gain, offset, direction and friction band.
 
@@ -217,6 +234,13 @@ def calibrate(
             name (``"MX-28"``, ``"mx-106"``: :func:`dynamics.servo.servo_spec`);
             None: no back-EMF term (``damping`` 0).
         transient: Seconds cut after each load change [s], ≥ 0.
+        friction: The friction family: ``"coulomb"`` (Coulomb, and viscous
+            with ``moving``: the BAM authors' M1) or ``"load"``, which adds
+            the load-dependent friction (their M3: ``load_friction``, a
+            Coulomb friction that grows with the torque the gears carry;
+            on static holds it needs each pose reached both ways at
+            several loads, and is kept where the data show it as the
+            Coulomb term is).
 
     Returns:
         The calibrations with their in-sample and cross-validated errors.
@@ -230,11 +254,14 @@ def calibrate(
         raise ValueError(f"transient {transient!r} must be ≥ 0 [s]")
     for recording in recordings:
         check_arm(recording, arm)
+    if friction not in FRICTION_FAMILIES:
+        raise InvalidInput(
+            "friction", friction, f"one of {', '.join(FRICTION_FAMILIES)}"
+        )
     recordings, payloads = _cut_transients(recordings, payloads, transient)
     if moving:  # the fitted viscous term holds the back-EMF too
-        from .moving_calibration import calibrate_moving
-
-        return calibrate_moving(arm, recordings, payloads)
+        return calibrate_moving(arm, recordings, payloads, friction)
+    load = friction == "load"
     back_emf = _back_emf(arm, servos)
     readings, models, poses, masses, runs, motions, speeds = ([] for _ in range(7))
     for i, (recording, payload) in enumerate(zip(recordings, payloads, strict=True)):
@@ -264,7 +291,7 @@ def calibrate(
     def fit(readings):
         seg = segment_rows(readings, labels)
         cals = [
-            _fit_joint(seg[:, j], seg_model[:, j], seg_motion[:, j])
+            _fit_joint(seg[:, j], seg_model[:, j], seg_motion[:, j], load)
             for j in range(arm.nq)
         ]
         return seg, cals
@@ -310,9 +337,12 @@ def calibrate(
                 train = ~test
                 try:
                     cal = _fit_joint(
-                        seg_reading[train, j], seg_model[train, j], seg_motion[train, j]
+                        seg_reading[train, j],
+                        seg_model[train, j],
+                        seg_motion[train, j],
+                        load,
                     )
-                except NotEnoughData:  # the other poses alone fix no gain
+                except (NotEnoughData, Undetermined):  # the others alone fix none
                     errors[test, j] = np.nan
                     continue
                 held_out = cal.load_torque(seg_reading[test, j], seg_motion[test, j])

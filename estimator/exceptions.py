@@ -94,3 +94,19 @@ class LogError(EstimatorError, ValueError):
 
 class ArmMismatch(EstimatorError, ValueError):
     """A recording of one arm handed to an estimator of another (both named)."""
+
+
+class Undetermined(EstimatorError, ValueError):
+    """The data fix no physical value of a quantity a fit asked for.
+
+    Attributes:
+        quantity: What was fitted (``"load_friction"``, ...).
+        value: The value the fit came to.
+        reason: Why it is refused, and what to do instead.
+    """
+
+    def __init__(self, quantity: str, value: float, reason: str) -> None:
+        self.quantity = quantity
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{quantity} fitted as {value:.3g}: {reason}")

@@ -2,7 +2,8 @@
 
 The static calibration (:func:`estimator.calibrate`) compares held poses; an
 arm that keeps moving (a swinging bench, a manoeuvre) has few. Here every
-sample where a joint slides (|v| > :data:`SLIDING_SPEED`) is used, with the
+sample where a joint slides (|v| > :data:`~estimator.segments.REST_SPEED`,
+the estimators' rule) is used, with the
 Coulomb–viscous friction family (the BAM authors' model m1)::
 
     τ_joint = g · d · r + o − c · sign(v) − b · v
@@ -17,6 +18,12 @@ unbiased, where regressing τ on r would shrink it by the reading's noise
 over its spread. The samples at rest give the friction band (the 99th
 percentile of what the fitted model leaves there); the scatter of the
 sliding samples the noise.
+
+With load-dependent friction (the BAM authors' M3: the gears' friction
+grows with the torque they transmit) the model gains ``− L · sign(v) ·
+|τ_joint|``, one more column of the same regression. BAM's own M3 takes
+the friction ∝ |τ_external − τ_motor|, which is 2|τ_joint| for a slowly
+moving joint: their ``load_friction_base`` is about L/2.
 """
 
 from __future__ import annotations
@@ -29,27 +36,52 @@ import numpy as np
 from dynamics import ArmModel, Payload
 from dynamics.servo import ServoCalibration
 
-from .exceptions import NotEnoughData
+from .exceptions import NotEnoughData, Undetermined
 from .payload_model import point_mass_parameters, regression_data
 from .recording import Recording
+from .segments import REST_SPEED
 
-#: A joint faster than this slides [rad/s]: its friction's sign is its speed's.
-SLIDING_SPEED = 0.05
+#: The friction families :func:`calibrate_moving` and
+#: :func:`estimator.calibrate` fit: Coulomb and viscous (BAM M1), and
+#: load-dependent on top (M3).
+FRICTION_FAMILIES = ("coulomb", "load")
+
+#: Why a load-dependent friction of 1 or more is refused.
+_LOAD_REASON = (
+    "must be < 1 (friction that outgrows the torque it carries); these data do "
+    "not determine it: use friction='coulomb', or recordings at more loads"
+)
 
 
 def _model_torque(arm, recording, mass, com):
+    """The arm's and its known payload's torque (N, nq) [N·m], and the side
+    each joint's friction acts on (the estimators' rule)."""
     data = regression_data(arm, recording)
     pis = point_mass_parameters(np.column_stack([mass, com]).T).T  # (N, 10)
-    return data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis)
+    torque = data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis)
+    return torque, data.friction_side
 
 
 def calibrate_moving(
     arm: ArmModel,
     recordings: Sequence[Recording],
     payloads: Sequence[Payload | float | np.ndarray | None] | None = None,
+    friction: str = "coulomb",
 ):
     """Fit each joint's gain, direction, offset, Coulomb and viscous friction
     on moving data (module doc); arguments as :func:`estimator.calibrate`.
+
+    ``friction="load"`` fits the load-dependent friction too (the BAM
+    authors' M3 family): ``− d·L·|τ_joint|`` more in the model, one more
+    column ``sign(v)·|τ_joint|`` in the regression.
+
+    Each recording's held-out error (the fit without it, applied to it) is
+    split into what a gain error and a constant bias would leave,
+    ``e ≈ δ·τ + b``: the root mean square of δ over the recordings (less
+    what the noise alone scatters each δ by, :func:`_held_std`) is each
+    calibration's
+    ``gain_std``, that of b its ``bias_std``, what a new recording's torque
+    may be off by throughout.
 
     Returns:
         A :class:`~estimator.CalibrationResult` (``n_segments``: the sliding
@@ -63,60 +95,67 @@ def calibrate_moving(
     payloads = [None] * len(recordings) if payloads is None else list(payloads)
     if len(payloads) != len(recordings):
         raise ValueError(f"{len(payloads)} payloads for {len(recordings)} recordings")
-    models, readings, speeds, runs = [], [], [], []
+    models, sides, readings, speeds, runs = [], [], [], [], []
     for i, (recording, payload) in enumerate(zip(recordings, payloads, strict=True)):
         usable = recording.select(~recording.saturated.any(axis=1))
         mass, com = _payload_series(usable, payload)
-        models.append(_model_torque(arm, usable, mass, com))
+        torque, side = _model_torque(arm, usable, mass, com)
+        models.append(torque)
+        sides.append(side)
         readings.append(np.asarray(usable.tau))
         speeds.append(
             np.zeros_like(usable.tau) if usable.v is None else np.asarray(usable.v)
         )
         runs.append(np.full(len(usable), i))
-    model, reading, speed, run = (
-        np.concatenate(x) for x in (models, readings, speeds, runs)
+    model, side, reading, speed, run = (
+        np.concatenate(x) for x in (models, sides, readings, speeds, runs)
     )
+    load = friction == "load"  # a family of FRICTION_FAMILIES (calibrate checks)
     fitted, noise, residual_rms, cv_rms, used = [], [], [], [], 0
+    gain_errors, biases = [], []
     for j, name in enumerate(arm.joint_names):
-        sliding = np.abs(speed[:, j]) > SLIDING_SPEED
+        sliding = np.abs(speed[:, j]) > REST_SPEED
         if sliding.sum() < 10:
             raise NotEnoughData(10, int(sliding.sum()), f"sliding samples of {name}")
         used += int(sliding.sum())
-        cal = _fit(model[sliding, j], reading[sliding, j], speed[sliding, j])
-        left = model[:, j] - _apply(cal, reading[:, j], speed[:, j])
+        columns = (model[:, j], reading[:, j], side[:, j], speed[:, j])
+        cal = _fit(*(x[sliding] for x in columns), load)
+        left = model[:, j] - _apply(cal, *columns[1:])
         at_rest = ~sliding
         band = float(np.percentile(np.abs(left[at_rest]), 99)) if at_rest.any() else 0.0
         noise.append(float(np.std(left[sliding])))
-        cal = ServoCalibration(
-            cal.gain,
-            cal.offset,
-            band,
-            cal.direction,
-            cal.coulomb,
-            cal.damping,
-            noise_std=noise[-1] if noise[-1] > 0 else None,
-        )
+        cal = replace(cal, friction=band, noise_std=noise[-1] or None)
         fitted.append(cal)
         residual_rms.append(float(np.sqrt(np.mean(left[sliding] ** 2))))
-        errors = []
+        errors, deltas, offsets = [], [], []
         for i in np.unique(run):
             train, test = sliding & (run != i), sliding & (run == i)
-            if train.sum() < 10 or not test.any():
+            if train.sum() < 10 or test.sum() < 2:
                 continue
-            held = _fit(model[train, j], reading[train, j], speed[train, j])
-            errors.append(
-                model[test, j] - _apply(held, reading[test, j], speed[test, j])
+            try:
+                held = _fit(*(x[train] for x in columns), load)
+            except (NotEnoughData, Undetermined):  # the others alone fix none
+                continue
+            predicted = _apply(held, *(x[test] for x in columns[1:]))
+            errors.append(model[test, j] - predicted)
+            # the held-out error as a gain error and a bias, e ≈ δ·τ + b, on
+            # the model's exact τ (on the prediction, its noise would pull δ)
+            design = np.column_stack([model[test, j], np.ones(int(test.sum()))])
+            coef, *_ = np.linalg.lstsq(design, errors[-1], rcond=None)
+            # less what the noise alone scatters each estimate by
+            scatter = np.var(errors[-1] - design @ coef) * np.diag(
+                np.linalg.pinv(design.T @ design)
             )
+            deltas.append((coef[0] ** 2 - scatter[0], scatter[0]))
+            offsets.append((coef[1] ** 2 - scatter[1], scatter[1]))
         cv_rms.append(
             float(np.sqrt(np.mean(np.concatenate(errors) ** 2))) if errors else np.nan
         )
-    # the calibration's own error: what the held-out error exceeds the
-    # in-sample one by (as estimator.calibrate)
+        gain_errors.append(_held_std(deltas))
+        biases.append(_held_std(offsets))
     fitted = [
-        replace(cal, bias_std=float(np.sqrt(max(cv**2 - rms**2, 0.0))))
-        if np.isfinite(cv)
-        else cal
-        for cal, cv, rms in zip(fitted, cv_rms, residual_rms, strict=True)
+        replace(cal, gain_std=g, bias_std=b)
+        for cal, g, b in zip(fitted, gain_errors, biases, strict=True)
     ]
     return CalibrationResult(
         calibrations=dict(zip(arm.joint_names, fitted, strict=True)),
@@ -129,28 +168,51 @@ def calibrate_moving(
     )
 
 
-def _fit(model, reading, speed) -> ServoCalibration:
-    """The regression of the module doc; a friction term fitted negative
-    (friction that would push the joint along) is left out and the rest
-    fitted again without it."""
-    side = np.sign(speed)
+def _held_std(estimates) -> float | None:
+    """The std of an error held per recording, from each held-out
+    recording's (estimate² − its noise scatter², scatter²): their mean
+    weighted by 1/scatter², so that a recording which hardly fixes the
+    error (an unloaded run, whose torque barely varies, for a gain) does not
+    set it by its noise; ``None`` without any."""
+    if not estimates:
+        return None
+    excess, scatter = np.array(estimates).T
+    weights = 1.0 / np.maximum(scatter, 1e-300)
+    return float(np.sqrt(max(np.sum(weights * excess) / np.sum(weights), 0.0)))
+
+
+def _fit(model, reading, side, speed, load: bool = False) -> ServoCalibration:
+    """The regression of the module doc (``load``: with the load-dependent
+    column ``side·|τ|``); a friction term fitted negative (friction that
+    would push the joint along) is left out and the rest fitted again
+    without it."""
     columns = {"slope": model, "level": np.ones_like(model), "c": side, "b": speed}
+    if load:
+        columns["L"] = side * np.abs(model)
     while True:
         design = np.column_stack(list(columns.values()))
-        coef = dict(
-            zip(columns, np.linalg.lstsq(design, reading, rcond=None)[0], strict=True)
-        )
+        values = np.linalg.lstsq(design, reading, rcond=None)[0]
+        coef = dict(zip(columns, values, strict=True))
         direction = 1 if coef["slope"] > 0 else -1
         coef = {
             k: v * direction for k, v in coef.items()
         }  # d·r = (τ − o + c s + b v)/g
-        negative = [k for k in ("c", "b") if k in coef and coef[k] < 0]
+        negative = [k for k in ("c", "b", "L") if k in coef and coef[k] < 0]
         if not negative:
             break
         del columns[negative[0]]
     if not coef["slope"] > 0:
         raise NotEnoughData(2, 1, "the readings do not follow the model's torque")
     gain = 1.0 / coef["slope"]
+    load_friction = coef.get("L", 0.0) * gain
+    if "L" in columns:
+        # refused where its 2σ interval reaches 1 (no physical value then)
+        dof = max(len(reading) - design.shape[1], 1)
+        sigma2 = np.sum((reading - design @ values) ** 2) / dof
+        inverse = np.linalg.pinv(design.T @ design)
+        load_std = np.sqrt(sigma2 * inverse[-1, -1]) * gain
+        if not load_friction + 2.0 * load_std < 1.0:
+            raise Undetermined("load_friction", load_friction, _LOAD_REASON)
     return ServoCalibration(
         gain,
         -coef["level"] * gain,
@@ -158,9 +220,10 @@ def _fit(model, reading, speed) -> ServoCalibration:
         direction,
         coef.get("c", 0.0) * gain,
         coef.get("b", 0.0) * gain,
+        load_friction=load_friction,
     )
 
 
-def _apply(cal: ServoCalibration, reading, speed) -> np.ndarray:
+def _apply(cal: ServoCalibration, reading, side, speed) -> np.ndarray:
     """The joint torque the calibration makes of the readings [N·m]."""
-    return cal.load_torque(reading, np.sign(speed), speed)
+    return cal.load_torque(reading, side, speed)

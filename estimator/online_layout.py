@@ -204,6 +204,8 @@ PARAM_BLOCKS = (
     # appended for the known centre of mass (issue 11)
     ("com_known", 1, "1: the centre of mass is known_com, only m is estimated"),
     ("known_com", 3, "the known centre of mass [m, tool frame] (if com_known)"),
+    # appended for the load-dependent friction (issue 12)
+    ("load_friction", "nq", "friction growth with the load torque, d·L·|τ| [-]"),
 )
 
 OUTPUT = Layout("output", OUTPUT_BLOCKS)

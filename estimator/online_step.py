@@ -90,8 +90,20 @@ the offset is free in it, so a slip of the object in the gripper does not
 look like a grasp). Its innovation is ν with S on a bias draw's first sample;
 from the second on, a considered bias would make ν the same b every sample
 and the CUSUM would sum it into a false alarm, so it is the friction-free
-difference of the reading from the draw's mean (:func:`_change_signal`). z is
-clipped to ±clip, so a single outlier adds at most clip − drift
+difference of the reading from the draw's mean (:func:`_change_signal`),
+widened by twice the band (a stuck gear whose servo's goal moves on sweeps
+its reading through the band with no load changing). The band itself is
+off for a sliding joint (turning faster than ``rest_speed`` and travelled
+past ``friction_decorrelation`` since the draw began): its friction is the
+Coulomb, viscous and load-dependent terms, what they leave the noise. The
+CUSUM and the run of rejections below count only while no joint slides:
+on a real servo a sliding joint's innovations run in stretches (a friction
+flip, an inertia slightly off at a fast swing) that a CUSUM sums into false
+alarms, and a grasp or release happens with the arm holding its pose (a
+load changed mid-swing shows once it holds again). With
+``load_friction`` L the calibrated reading less the direction term and the
+back-EMF is τ + d·L·|τ|, inverted as in ``ServoCalibration.load_torque``.
+z is clipped to ±clip, so a single outlier adds at most clip − drift
 (< threshold) and a real change, gated at first, fires after a few samples.
 On a fire, or after ``reject_reset`` consecutive gated samples (a change
 invisible in the mass direction), P ← P0, C ← 0 and π4 keeps its value; the
@@ -147,7 +159,7 @@ def _kalman(cov, cross, h, noise, nu):
     return s, (cov @ h.T + cross) @ s_inv, nu.T @ s_inv @ nu
 
 
-def _change_signal(draw, y, h, x, cov, nu, s_pred, sigma2):
+def _change_signal(draw, y, h, x, cov, nu, s_pred, sigma2, bias):
     """The innovation the CUSUM sees, and its covariance under "no change".
 
     Without friction, or on a draw's first sample: ν and S. A considered
@@ -159,12 +171,19 @@ def _change_signal(draw, y, h, x, cov, nu, s_pred, sigma2):
     the error of π̂), of covariance ``(H − H̄) P (H − H̄)ᵀ + Rσ (1 + 1/n)``
     after n samples: independent from sample to sample (recursive
     residuals), and (H − H̄) keeps a moving base or a slow arm honest.
+    The stuck friction need not stay where it sat, though: a servo whose
+    goal moves on while static friction holds its joint (a trajectory's
+    turning point; an integral term) sweeps its reading through the band
+    without any load changing, so each sample's b may differ from the
+    draw's mean by anything in the band, ``2·B`` more variance (``bias``, B
+    of the joints at rest).
     ``draw`` = (n, ȳ, H̄, 1 if any friction is declared).
     """
     n_draw, y_bar, h_bar, considered = draw
     dh = h - h_bar
     d = y - y_bar - dh @ x
     d_cov = dh @ cov @ dh.T + sigma2 * (1.0 + 1.0 / ca.fmax(n_draw, 1.0))
+    d_cov = d_cov + 2.0 * bias
     use = considered * (n_draw >= 1)
     return ca.if_else(use, d, nu), ca.if_else(use, d_cov, s_pred)
 
@@ -215,7 +234,8 @@ def build_step_function(arm) -> ca.Function:
     # shaking UAV (it re-seats the gears: as the batch fit's segments); the
     # first sample sets q_ref
     q_ref = state[st.q_ref]
-    moved = ca.mmax(ca.fabs(q - q_ref) > par[lay_p.friction_decorrelation])
+    travelled = ca.fabs(q - q_ref) > par[lay_p.friction_decorrelation]
+    moved = ca.mmax(travelled)
     shaking = ca.fmax(
         ca.norm_2(base[LINEAR_ACCELERATION]) > par[lay_p.shaking_acceleration],
         ca.norm_2(base[ANGULAR_VELOCITY]) > par[lay_p.shaking_rate],
@@ -256,8 +276,18 @@ def build_step_function(arm) -> ca.Function:
     # its last motion's, unknown (0, coulomb² in the band) where the UAV shakes
     unknown = shaking * (1 - turning)
     side = ca.if_else(turning, ca.sign(v), motion * (1 - unknown))
-    y = tau_cal - side * par[lay_p.coulomb] - par[lay_p.damping] * v - tau_arm
-    bias = ca.diag(par[lay_p.friction] ** 2 / 3.0 + unknown * par[lay_p.coulomb] ** 2)
+    y_load = tau_cal - side * par[lay_p.coulomb] - par[lay_p.damping] * v
+    # load-dependent friction: y_load = τ + side·L·|τ| (ServoCalibration.load_torque)
+    y_load = y_load / (1.0 + side * par[lay_p.load_friction] * ca.sign(y_load))
+    y = y_load - tau_arm
+    # the band is what a stuck gear may hold: a sliding joint's friction is
+    # the Coulomb and viscous terms, what they leave the calibration's noise.
+    # Sliding: turning, and travelled past the re-draw's distance (a joint
+    # whose Present Speed reads a creep while it stays within a few ticks is
+    # stuck, its reading anywhere in the band)
+    sliding = turning * travelled
+    band = (1 - sliding) * par[lay_p.friction] ** 2 / 3.0
+    bias = ca.diag(band + unknown * par[lay_p.coulomb] ** 2)
     sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N²·m²]
     noise = bias + sigma2
     # -- change detection: z is the mass correction a fresh filter (P0) would
@@ -268,15 +298,22 @@ def build_step_function(arm) -> ca.Function:
     y_bar = state[st.draw_torque]
     h_bar = ca.reshape(state[st.draw_regressor], 4, nq).T
     draw = (n_draw, y_bar, h_bar, ca.mmax(par[lay_p.friction]) > 0)
-    signal, signal_cov = _change_signal(draw, y, h, x, cov, nu, s_pred, sigma2)
+    signal, signal_cov = _change_signal(draw, y, h, x, cov, nu, s_pred, sigma2, bias)
     spread = (gain_0 @ signal_cov @ gain_0.T)[0, 0]  # [kg²]
     z = ca.if_else(spread > 1e-300, (gain_0 @ signal)[0] / ca.sqrt(spread), 0.0)
     gate = par[lay_p.gate]
     clip, drift = par[lay_p.cusum_clip], par[lay_p.cusum_drift]
     z_clipped = ca.fmin(ca.fmax(z, -clip), clip)
-    up = ca.fmax(0.0, state[st.cusum_up] + z_clipped - drift)
-    down = ca.fmax(0.0, state[st.cusum_down] - z_clipped - drift)
-    run = (state[st.reject_run] + 1) * (nis_pred > gate)
+    # the change detector listens while no joint slides (a grasp, a
+    # release: the gripper closes on a held pose); a sliding joint's
+    # innovation is the friction's and the dynamics' model error as often as
+    # a load's (a fast swing, a friction flip, an inertia slightly off),
+    # runs of them a CUSUM would sum into a false alarm, and a load changed
+    # mid-swing shows once the arm holds again. Its sums are held meanwhile.
+    listening = 1 - ca.mmax(sliding)
+    up = ca.fmax(0.0, state[st.cusum_up] + listening * (z_clipped - drift))
+    down = ca.fmax(0.0, state[st.cusum_down] - listening * (z_clipped + drift))
+    run = (state[st.reject_run] + listening) * (nis_pred > gate)  # as the CUSUM
     fired_up = (up > par[lay_p.cusum_threshold]) * (up >= down)
     fired_down = (down > par[lay_p.cusum_threshold]) * (down > up)
     change = ca.fmax(ca.fmax(fired_up, fired_down), run >= par[lay_p.reject_reset])

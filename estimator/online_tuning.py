@@ -155,7 +155,8 @@ def step_parameters(
             (gain 1, offset 0, friction 0, direction +1, coulomb 0, damping
             0). Its ``coulomb`` is the direction term's friction,
             ``friction`` the residual band of the consider bias, ``damping``
-            the motor's back-EMF.
+            the motor's back-EMF, ``load_friction`` the friction's growth
+            with the load torque.
         noise_std: White torque noise σ, scalar or (nq,) [N·m], > 0; None:
             :func:`default_noise` (the calibration's). The calibration's
             friction band is a separate, considered bias.
@@ -172,7 +173,8 @@ def step_parameters(
     tuning = OnlineTuning() if tuning is None else tuning
     cal = calibration_list(arm, calibration)
     params = np.zeros(lay.size)
-    for key in ("gain", "offset", "friction", "direction", "coulomb", "damping"):
+    keys = ("gain", "offset", "friction", "direction", "coulomb", "damping")
+    for key in (*keys, "load_friction"):
         params[getattr(lay, key)] = [getattr(c, key) for c in cal]
     sigma = default_noise(arm, calibration, noise_std)
     if not (np.isfinite(sigma) & (sigma > 0)).all():

@@ -269,6 +269,7 @@ def test_calibration_dict_round_trip():
         "direction": -1,
         "coulomb": 0.0,
         "damping": 0.0,
+        "load_friction": 0.0,
     }
     assert ServoCalibration.from_dict(d) == cal
     assert ServoCalibration.from_dict({}) == ServoCalibration()
@@ -297,6 +298,25 @@ def test_load_torque_takes_out_the_back_emf():
         cal.load_torque(0.1, 0, np.nan)
 
 
+def test_load_torque_inverts_the_load_dependent_friction():
+    # forward: the motor supplies τ + d·(coulomb + L·|τ|), for loads of
+    # either sign and motions either way; load_torque must give τ back
+    cal = ServoCalibration(gain=1.5, offset=0.02, coulomb=0.01, load_friction=0.3)
+    tau = np.array([0.4, 0.4, -0.4, -0.4, 0.0, 0.25])
+    side = np.array([1, -1, 1, -1, 1, 0])
+    motor = tau + side * (cal.coulomb + cal.load_friction * np.abs(tau))
+    reading = (motor - cal.offset) / cal.gain
+    np.testing.assert_allclose(cal.load_torque(reading, side), tau, atol=1e-12)
+    # lifting reads more than the load, lowering less: by the factor 1 ± L
+    assert motor[0] == pytest.approx(1.3 * 0.4 + 0.01)
+    assert motor[1] == pytest.approx(0.7 * 0.4 - 0.01)
+    for bad in (1.0, -0.1, np.nan):
+        with pytest.raises(InvalidInput, match="load_friction"):
+            ServoCalibration(load_friction=bad)
+    with pytest.raises(InvalidInput, match="gain_std"):
+        ServoCalibration(gain_std=-0.01)
+
+
 def test_back_emf_is_stall_torque_over_no_load_speed():
     # MX-28: 2.5 N·m stall and 55 rpm at 12 V; AX-18A: 1.8 N·m and 97 rpm
     assert MX28.back_emf == pytest.approx(2.5 / (55 * np.pi / 30), rel=1e-12)
@@ -307,17 +327,26 @@ def test_save_load_round_trip(tmp_path):
     cals = {
         "joint1": ServoCalibration(gain=2.4, friction=0.05),
         "joint2": ServoCalibration(
-            gain=1.65, offset=0.01, direction=-1, noise_std=0.004
+            gain=1.65,
+            offset=0.01,
+            direction=-1,
+            noise_std=0.004,
+            load_friction=0.2,
+            gain_std=0.05,
         ),
     }
     path = tmp_path / "cal.json"
     save_calibration(path, cals)
     document = json.loads(path.read_text())
     assert document["format"] == "skyscale-servo-calibration"
-    assert document["version"] == 3
-    # the noise the calibration measured travels with it; unknown, it is left out
+    assert document["version"] == 4
+    # the noise and gain error the calibration measured travel with it;
+    # unknown, they are left out
     assert document["joints"]["joint2"]["noise_std"] == 0.004
+    assert document["joints"]["joint2"]["gain_std"] == 0.05
+    assert document["joints"]["joint2"]["load_friction"] == 0.2
     assert "noise_std" not in document["joints"]["joint1"]
+    assert "gain_std" not in document["joints"]["joint1"]
     assert load_calibration(path) == cals
     assert load_calibration(str(path)) == cals
 
@@ -343,8 +372,8 @@ def _write(path, document):
 def test_load_rejects_bad_files(tmp_path):
     good = {"format": "skyscale-servo-calibration", "version": 1, "joints": {}}
     with pytest.raises(InvalidInput, match=r"version.*4") as info:
-        load_calibration(_write(tmp_path / "v4.json", {**good, "version": 4}))
-    assert info.value.value == 4
+        load_calibration(_write(tmp_path / "v5.json", {**good, "version": 5}))
+    assert info.value.value == 5
     with pytest.raises(InvalidInput, match="other-format"):
         load_calibration(
             _write(tmp_path / "f.json", {**good, "format": "other-format"})

@@ -16,10 +16,10 @@ from dynamics.exceptions import InvalidInput
 from .spec import _finite, _out
 
 _FILE_FORMAT = "skyscale-servo-calibration"
-#: Version written (3 marks files that may hold ``noise_std``, 2 ``damping``);
-#: versions 1 and 2 read too.
-_FILE_VERSION = 3
-_READ_VERSIONS = (1, 2, 3)
+#: Version written (4 marks files that may hold ``load_friction`` and
+#: ``gain_std``, 3 ``noise_std``, 2 ``damping``); the older ones read too.
+_FILE_VERSION = 4
+_READ_VERSIONS = (1, 2, 3, 4)
 _REAL_TYPES = (int, float, np.integer, np.floating)
 
 
@@ -67,6 +67,16 @@ class ServoCalibration:
             where it was (``None``: not known).
             A bias a recording keeps throughout; the batch fit's σ includes
             what it does to the estimate.
+        load_friction: Load-dependent friction [-] (the family of the BAM
+            authors' model M3, arXiv 2410.08650): the gear friction grows
+            with the torque it transmits, so a joint sliding (or last moved)
+            in direction d with load torque τ reads
+            ``d·(coulomb + load_friction·|τ|)`` above it; see
+            :meth:`load_torque`. In [0, 1).
+        gain_std: The calibration's gain error, relative [-]: on a recording
+            it was not fitted on, the calibrated torque is off by a factor
+            ``1 + δ`` with δ of this std, held over the recording
+            (``None``: not known). The batch fit's σ includes it.
     """
 
     gain: float = 1.0
@@ -77,6 +87,8 @@ class ServoCalibration:
     damping: float = 0.0
     noise_std: float | None = None
     bias_std: float | None = None
+    load_friction: float = 0.0
+    gain_std: float | None = None
 
     def __post_init__(self) -> None:
         # Normalised to plain floats/ints so to_dict() is always JSON-ready.
@@ -97,6 +109,13 @@ class ServoCalibration:
         if self.bias_std is not None:
             bias = _real("bias_std", self.bias_std, non_negative=True)
             object.__setattr__(self, "bias_std", bias)
+        load = _real("load_friction", self.load_friction, non_negative=True)
+        if not load < 1.0:
+            raise InvalidInput("load_friction", load, "must be < 1")
+        object.__setattr__(self, "load_friction", load)
+        if self.gain_std is not None:
+            gain_std = _real("gain_std", self.gain_std, non_negative=True)
+            object.__setattr__(self, "gain_std", gain_std)
 
     def apply(self, torque_reading):
         """Joint torque in [N·m] = direction·gain·reading + offset.
@@ -109,7 +128,11 @@ class ServoCalibration:
     def load_torque(self, torque_reading, last_motion, velocity=0.0):
         """The joint's load torque [N·m].
 
-        :meth:`apply` less ``last_motion·coulomb`` and less ``damping·velocity``.
+        :meth:`apply` less ``last_motion·coulomb`` and less
+        ``damping·velocity``; with ``load_friction`` L that is y, and the
+        load torque τ solves ``y = τ + last_motion·L·|τ|``:
+        ``τ = y / (1 + last_motion·L·sign(y))`` (L < 1 keeps sign(τ) =
+        sign(y)).
 
         Args:
             torque_reading: Uncalibrated torque in [N·m], servo sense.
@@ -123,6 +146,8 @@ class ServoCalibration:
         motion, _ = _finite(last_motion, "last_motion")
         speed, _ = _finite(velocity, "velocity")
         torque = self.apply(arr) - motion * self.coulomb - self.damping * speed
+        if self.load_friction:
+            torque = torque / (1.0 + motion * self.load_friction * np.sign(torque))
         return _out(torque, scalar)
 
     def invert(self, joint_torque):
@@ -134,10 +159,10 @@ class ServoCalibration:
         return _out((arr - self.offset) / (self.direction * self.gain), scalar)
 
     def to_dict(self) -> dict[str, float | int]:
-        """Return the fields as a JSON-ready dict (``noise_std`` and
-        ``bias_std`` only if known)."""
+        """Return the fields as a JSON-ready dict (``noise_std``,
+        ``bias_std`` and ``gain_std`` only if known)."""
         out = asdict(self)
-        for key in ("noise_std", "bias_std"):
+        for key in ("noise_std", "bias_std", "gain_std"):
             if out[key] is None:
                 del out[key]
         return out
