@@ -30,7 +30,10 @@ _SOURCES = {
     "ServoModel": "servo_model",
     "ax18a": "servo_model",
     "mx28": "servo_model",
+    "mx64": "servo_model",
+    "mx106": "servo_model",
     "paper_servos": "servo_model",
+    "xl330": "servo_model",
     "simulate": "simulation",
 }
 
@@ -46,6 +49,8 @@ __all__ = [
     "ax18a",
     "load_scenario",
     "mx28",
+    "mx64",
+    "mx106",
     "paper_series",
     "paper_servos",
     "save_scenario",
@@ -53,6 +58,7 @@ __all__ = [
     "series_b",
     "series_c",
     "simulate",
+    "xl330",
 ]
 
 if TYPE_CHECKING:
@@ -60,7 +66,15 @@ if TYPE_CHECKING:
     from .scenario import BaseOscillation, BaseTilt, Scenario, Stage
     from .scenario_file import load_scenario, save_scenario
     from .scenarios import PAPER_SERIES, paper_series, series_a, series_b, series_c
-    from .servo_model import ServoModel, ax18a, mx28, paper_servos
+    from .servo_model import (
+        ServoModel,
+        ax18a,
+        mx28,
+        mx64,
+        mx106,
+        paper_servos,
+        xl330,
+    )
     from .simulation import simulate
 
 

@@ -80,7 +80,11 @@ def friction_step(mass, force, v, dt, coulomb, stiction):
         fi + dt * ai for fi, ai in zip(free, _matvec(inverse, friction), strict=True)
     ]
     # a sliding joint that friction would push through zero stops instead
-    crossed = [mv and vi * vn < 0 for mv, vi, vn in zip(moving, v, v_next, strict=True)]
+    # (one without friction has none to stop it: it turns as it is pushed)
+    crossed = [
+        mv and c > 0 and vi * vn < 0
+        for mv, c, vi, vn in zip(moving, coulomb, v, v_next, strict=True)
+    ]
     if any(crossed):
         v_next = [0.0 if c else vn for c, vn in zip(crossed, v_next, strict=True)]
         # the friction that stopped it is what that took, not the whole

@@ -35,6 +35,7 @@ class _Step(NamedTuple):
     ticks: np.ndarray  # encoder (nq,)
     duty: np.ndarray  # controller output (nq,) [register units]
     speed: np.ndarray  # joint speed after the step (nq,) [rad/s]
+    emf_speed: np.ndarray  # the speed the motor's back-EMF saw (nq,) [rad/s]
     tau: np.ndarray  # true joint torque (nq,) [N·m]
     q: np.ndarray  # true joint angles (nq,) [rad]
     stuck: np.ndarray  # friction holds the joint (nq,) bool
@@ -43,7 +44,8 @@ class _Step(NamedTuple):
 
 #: What a read takes from the step it samples: the registers after the
 #: servo's latency, the truth without it.
-_REGISTERS, _TRUTH = ("ticks", "duty", "speed"), ("tau", "q", "stuck")
+_REGISTERS = ("ticks", "duty", "speed", "emf_speed")
+_TRUTH = ("tau", "q", "stuck")
 
 
 def _with_rotor_inertia(arm: ArmModel, servos: Sequence[ServoModel]) -> ArmModel:
@@ -76,35 +78,52 @@ class BaseProvider(Protocol):
 
 
 def _bus_recording(
-    specs, voltage, t, ticks, load_register, speed_register, base, truth=None
+    servos, t, ticks, torque_register, speed_register, base, truth=None
 ) -> Recording:
     """The reads as the bus gives them, decoded by the datasheets."""
+    register = {"load": "load_register", "current": "current_register"}
+    register["pwm"] = "pwm_register"
     return Recording.from_raw(
         t,
-        specs,
+        [s.spec for s in servos],
         ticks,
-        load_register=load_register,
+        **{register[servos[0].reading]: torque_register},
         speed_register=speed_register,
-        voltage=voltage,
+        voltage=servos[0].voltage,
         base=base,
         truth=truth,
     )
 
 
-def _bus_registers(specs, offset, duties, speeds, noise):
-    """Present Load and Present Speed registers of reads (n, nq) each.
+def _bus_registers(servos, duties, speeds, emf_speeds, noise):
+    """The torque and Present Speed registers of reads (n, nq) each.
 
     Present Load, as a fraction: −(duty + offset + noise)/1024 (it reports
     the external load, opposite the motor's duty), at most 1023/1024.
+    Present PWM: duty + offset + noise [counts], within the PWM limit.
+    Present Current: the motor's current [counts] (at its duty and the
+    speed its back-EMF saw, ``emf_speeds``) + offset + noise, within the
+    current limit. Offsets and noise are each servo's ``load_offset`` and
+    ``load_noise`` (``noise``: already drawn, in register units).
     """
-    reported = np.clip(-(duties + offset + noise) / 1024, -LOAD_LIMIT, LOAD_LIMIT)
-    load_register = np.column_stack(
-        [sp.fraction_to_load_register(reported[:, j]) for j, sp in enumerate(specs)]
-    )
+    columns = []
+    for j, servo in enumerate(servos):
+        spec, counts = servo.spec, duties[:, j] + servo.load_offset + noise[:, j]
+        if servo.reading == "load":
+            reported = np.clip(-counts / 1024, -LOAD_LIMIT, LOAD_LIMIT)
+            columns.append(spec.fraction_to_load_register(reported))
+        elif servo.reading == "pwm":
+            columns.append(
+                spec.duty_to_pwm_register(np.clip(counts / spec.pwm_limit, -1, 1))
+            )
+        else:
+            amps = servo.current(duties[:, j], emf_speeds[:, j])
+            amps = amps + (servo.load_offset + noise[:, j]) * spec.current_unit
+            columns.append(spec.amps_to_current_register(amps))
     speed_register = np.column_stack(
-        [sp.rad_s_to_speed_register(speeds[:, j]) for j, sp in enumerate(specs)]
+        [s.spec.rad_s_to_speed_register(speeds[:, j]) for j, s in enumerate(servos)]
     )
-    return load_register, speed_register
+    return np.column_stack(columns), speed_register
 
 
 def simulate(
@@ -218,6 +237,11 @@ class ArmSimulation:
             raise ScenarioError(
                 "servo.voltage", sorted(volts), "must be the same for every servo"
             )
+        kinds = {s.reading for s in servos}
+        if len(kinds) > 1:  # a recording holds one kind of torque reading
+            raise ScenarioError(
+                "servo.reading", sorted(kinds), "must be the same for every servo"
+            )
         if not (np.isfinite(step) and 0 < step <= 0.5 / scenario.rate):
             raise ScenarioError(
                 "step", step, f"must be in (0, {0.5 / scenario.rate}] s"
@@ -237,6 +261,8 @@ class ArmSimulation:
         # friction_step takes lists as they are (it works in plain floats)
         self.coulomb = [float(s.coulomb) for s in servos]
         self.stiction = [float(s.stiction) for s in servos]
+        self.load_friction = [float(s.load_friction) for s in servos]
+        self._loaded = any(self.load_friction)
         self.viscous = np.array([s.viscous for s in servos])
         self.deg_per_tick = np.array([s.deg_per_tick for s in specs])
         self.centre = np.array([s.centre_tick for s in specs])
@@ -276,7 +302,6 @@ class ArmSimulation:
         self.rows: dict[str, list] = {
             key: [] for key in (*_REGISTERS, *_TRUTH, "base", "stage")
         }
-        self.offset = np.array([s.load_offset for s in servos])
         self.q = scenario.start_pose()
         self.v = np.zeros(arm.nq)
         self._stage_index = -1
@@ -323,8 +348,16 @@ class ArmSimulation:
         motor = self.controller.motor_torque(duty, v)
         mass, rhs = self.plant.dynamics(q, v, base)
         viscous = self.viscous * v
+        coulomb, stiction = self.coulomb, self.stiction
+        if self._loaded:  # BAM M3: both grow with the gearbox's torque
+            gearbox = [
+                lf * abs(r - m)
+                for lf, r, m in zip(self.load_friction, rhs, motor, strict=True)
+            ]
+            coulomb = [c + g for c, g in zip(coulomb, gearbox, strict=True)]
+            stiction = [s + g for s, g in zip(stiction, gearbox, strict=True)]
         friction, v_next, held = friction_step(
-            mass, rhs + motor - viscous, v, step, self.coulomb, self.stiction
+            mass, rhs + motor - viscous, v, step, coulomb, stiction
         )
         self.history.append(
             _Step(
@@ -332,6 +365,7 @@ class ArmSimulation:
                 ticks,
                 duty,
                 v_next,
+                v,
                 motor + friction - viscous,
                 q,
                 held,
@@ -372,15 +406,14 @@ class ArmSimulation:
             pair = slice(max(n - 1, 0), n + 1)
             self.on_read(
                 _bus_recording(
-                    self.specs,
-                    self.servos[0].voltage,
+                    self.servos,
                     self.read_times[pair],
                     np.array(rows["ticks"][pair]),
                     *_bus_registers(
-                        self.specs,
-                        self.offset,
+                        self.servos,
                         np.array(rows["duty"][pair]),
                         np.array(rows["speed"][pair]),
+                        np.array(rows["emf_speed"][pair]),
                         self.load_noise[pair],
                     ),
                     np.array(rows["base"][pair]),
@@ -393,8 +426,9 @@ class ArmSimulation:
         n = len(rows["stage"])
         duties = np.reshape(rows["duty"], (n, nq))
         speeds = np.reshape(rows["speed"], (n, nq))
-        load_register, speed_register = _bus_registers(
-            self.specs, self.offset, duties, speeds, self.load_noise[:n]
+        emf_speeds = np.reshape(rows["emf_speed"], (n, nq))
+        torque_register, speed_register = _bus_registers(
+            self.servos, duties, speeds, emf_speeds, self.load_noise[:n]
         )
         stages = self.scenario.stages
         stage_of = np.array(rows["stage"], dtype=int)
@@ -407,11 +441,10 @@ class ArmSimulation:
             "stage": stage_of.astype(float),
         }
         recording = _bus_recording(
-            self.specs,
-            self.servos[0].voltage,
+            self.servos,
             self.read_times[:n],
             np.reshape(rows["ticks"], (n, nq)),
-            load_register,
+            torque_register,
             speed_register,
             np.reshape(rows["base"], (n, 13)),
             truth,

@@ -6,6 +6,7 @@ returns; :attr:`ServoCalibration.direction` maps it onto the URDF joint axis.
 """
 
 from .ax import AX18A
+from .bam import BamModel, bam_model
 from .calibration import ServoCalibration, load_calibration, save_calibration
 from .catalogue import SERVOS, servo_spec, servo_specs
 from .mx import MX28, MX64, MX64_2, MX106, MX106_2
@@ -23,8 +24,10 @@ __all__ = [
     "SERVOS",
     "XL330",
     "XM430",
+    "BamModel",
     "ServoCalibration",
     "ServoSpec",
+    "bam_model",
     "load_calibration",
     "save_calibration",
     "servo_spec",
