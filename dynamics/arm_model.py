@@ -226,6 +226,16 @@ class ArmModel:
             model.inertias[joint] = own
 
     # -------------------------------------------------------------------- API
+    def mass_matrix(self, q) -> np.ndarray:
+        """The joints' mass matrix M(q) (nq, nq) [kg·m²]: ∂τ/∂a, the torque
+        each joint needs per unit of each joint's acceleration (the
+        servos' armature included, the base's motion held)."""
+        self._load_state(q, None, None, None)
+        # the free flyer's mass matrix, upper triangle filled by Pinocchio;
+        # the arm's block is its last nq rows and columns
+        full = pin.crba(self.model, self.data, self._q)[6:, 6:]
+        return np.triu(full) + np.triu(full, 1).T
+
     def joint_torques(self, q, v=None, a=None, base=None, payload=None) -> np.ndarray:
         """Torques the joint actuators must apply [N·m] (force [N] for prismatic).
 

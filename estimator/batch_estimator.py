@@ -16,6 +16,7 @@ from .exceptions import BadShape, NotEnoughData
 from .payload_estimate import PayloadEstimate
 from .payload_model import (
     calibration_list,
+    half_change,
     hold_static_poses,
     identifiable_mask,
     marginal_covariance,
@@ -26,7 +27,6 @@ from .payload_model import (
 from .point_mass_solver import point_mass_solver, solve_point_mass
 from .recording import Recording, check_arm
 from .segments import (
-    REST_SPEED,
     friction_segments,
     gls_chi2,
     gls_normal_equations,
@@ -38,6 +38,20 @@ from .segments import (
 #: How many of its own standard deviations (√(2/dof)) χ²/dof may exceed 1
 #: for ``valid``.
 CHI2_SIGMAS = 4.0
+
+
+def _timing_variance(data, reading_cal) -> np.ndarray:
+    """What a moving sample's timing leaves uncertain (N, nq) [N²·m²]: its
+    accelerations (``RegressionData.acceleration_std``) and its reading,
+    taken at its own moment of the sample's interval (the bus reads each
+    register when it gets to it) and so uncertain by half its change since
+    the sample before (``payload_model.half_change``). Where the arm
+    holds still the change is the noise, counted already: 0 there. The fits
+    weigh such samples by white noise plus this (as a weight on the
+    white)."""
+    moving = data.sliding | (data.acceleration_std > 0)
+    change = half_change(reading_cal)
+    return data.acceleration_std**2 + np.where(moving, change, 0.0) ** 2
 
 
 class BatchEstimator:
@@ -105,6 +119,13 @@ class BatchEstimator:
             apart pin them.
         valid_mass_std: ``valid`` needs the mass's std below this [kg]: an
             identifiable but ill-conditioned mass is not one to fly with.
+        timing: Weigh a moving sample by what its timing leaves uncertain
+            (derived accelerations, a reading taken at its own moment:
+            :func:`_timing_variance`) on top of the white noise. Default
+            True, for servo logs; False for accelerations and readings known
+            at the sample's instant (analytic or simulated truth). Not with
+            ``fit_calibration``, whose readings are held at their rest
+            windows' means.
     """
 
     def __init__(
@@ -120,6 +141,7 @@ class BatchEstimator:
         huber_delta: float = 1.345,
         fit_calibration: bool = False,
         valid_mass_std: float = 0.05,
+        timing: bool = True,
     ) -> None:
         if loss not in ("l2", "huber"):
             raise ValueError(f"loss must be 'l2' or 'huber', got {loss!r}")
@@ -165,6 +187,7 @@ class BatchEstimator:
             reason = "fit_calibration takes no load-dependent friction"
             raise InvalidInput("calibration.load_friction", loaded[0], reason)
         self.valid_mass_std = float(valid_mass_std)
+        self.timing = bool(timing)
         self._fixed = np.r_[False, bounds[:, 0] == bounds[:, 1]]
         self._solver = None
 
@@ -236,18 +259,16 @@ class BatchEstimator:
         if self.fit_calibration:
             jitter = within_variance(self._signed_readings(data), windows)
         data = hold_static_poses(data, windows, readings=self.fit_calibration)
-        sliding = np.abs(data.velocity) > REST_SPEED
-        held = held_variance(self.calibrations, data.side_unknown, labels, sliding)
+        held = held_variance(self.calibrations, data.side_unknown, labels, data.sliding)
         reading_cal = data.calibrated(cals)
         rows = None
         if self.fit_calibration:
-            # residual = g∘(dir·reading − be·v) + o − d·coulomb − τ_arm − Y π
+            # residual = g∘(dir·reading − be·v) + o − d·term − τ_arm − Y π
             # with z = (π, g, o): the back-EMF in reading units (be = damping
             # / gain), so that it scales with the gain fitted
             rows = self._calibration_rows(data)
             design = np.concatenate([data.regressor, rows], axis=2)
-            coulomb = np.array([cal.coulomb for cal in cals])
-            target = -data.friction_side * coulomb - data.arm_torque
+            target = -data.direction_terms(cals) - data.arm_torque
         else:
             design, target = data.regressor, reading_cal - data.arm_torque
 
@@ -260,10 +281,18 @@ class BatchEstimator:
         learn = self.noise_std is None
         variance = np.ones(self.arm.nq) if learn else self.noise_std**2
         weights = np.ones_like(target)
+        # (a fitted gain's readings are held at their rest windows' means,
+        # which average their timing: none then)
+        timed = self.timing and not self.fit_calibration
+        dynamic = _timing_variance(data, reading_cal) if timed else 0.0
+
+        def sure(weights, variance):
+            return weights * variance / (variance + dynamic)
+
         starts = self._initial_guesses(data, reading_cal)
         for _ in range(3 if learn else 1):
             system = self._normal_equations(
-                design, target, weights, variance, held, labels
+                design, target, sure(weights, variance), variance, held, labels
             )
             fits = [self._solve(system, design, target, start) for start in starts]
             x, residual, _, status = min(fits, key=lambda fit: fit[2])
@@ -282,16 +311,16 @@ class BatchEstimator:
                     variance = np.maximum(
                         mad**2, np.maximum(variance_floor(target), floor(x))
                     )
-                scaled = np.abs(residual) / np.sqrt(variance + held[labels])
+                scaled = np.abs(residual) / np.sqrt(variance + dynamic + held[labels])
                 previous = weights
                 weights = np.minimum(1.0, self.huber_delta / np.maximum(scaled, 1e-300))
                 if np.abs(weights - previous).max() < 1e-6:  # reweighting converged
                     break
                 system = self._normal_equations(
-                    design, target, weights, variance, held, labels
+                    design, target, sure(weights, variance), variance, held, labels
                 )
                 x, residual, _, status = self._solve(system, design, target, x)
-        noise = Noise(variance, held, weights, labels)
+        noise = Noise(variance, held, sure(weights, variance), labels)
         # held readings repeat their window's mean: one residual per window
         rows_seen = (windows.max() + 1) * self.arm.nq if self.fit_calibration else None
         return self._estimate(x, status, data, residual, noise, usable, rows, rows_seen)

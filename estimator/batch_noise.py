@@ -26,8 +26,8 @@ def held_variance(calibrations, unknown, labels, sliding=None) -> np.ndarray:
     holds no band. Where the friction's side
     is unknown (a joint that does not slide under a shaking UAV, each such
     sample a segment of its own, :func:`~estimator.segments.friction_side`)
-    the direction term is off: the Coulomb friction is on either side then,
-    ``coulomb²`` more.
+    the direction term is off: its rest term (``hold``, or ``coulomb``) is
+    on either side then, its square more.
 
     Args:
         calibrations: One :class:`~dynamics.servo.ServoCalibration` per joint.
@@ -37,13 +37,13 @@ def held_variance(calibrations, unknown, labels, sliding=None) -> np.ndarray:
         sliding: (N, nq) where the joint slides (``None``: nowhere).
     """
     friction = np.array([cal.friction for cal in calibrations])
-    coulomb = np.array([cal.coulomb for cal in calibrations])
+    rest = np.array([cal.rest_term for cal in calibrations])
     unknown = segment_rows(np.asarray(unknown, dtype=float), labels) > 0.5
     band = np.broadcast_to(friction**2 / 3, unknown.shape)
     if sliding is not None:
         slides = segment_rows(np.asarray(sliding, dtype=float), labels) > 0.5
         band = np.where(slides, 0.0, band)
-    return band + unknown * coulomb**2
+    return band + unknown * rest**2
 
 
 def variance_floor(target) -> np.ndarray:

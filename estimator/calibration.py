@@ -19,7 +19,7 @@ from dynamics.servo import (
 
 from .exceptions import NotEnoughData, Undetermined
 from .moving_calibration import _LOAD_REASON, FRICTION_FAMILIES, calibrate_moving
-from .payload_model import point_mass_parameters, regression_data
+from .payload_model import half_change, point_mass_parameters, regression_data
 from .recording import Recording, check_arm
 from .segments import pose_groups, segment_rows, static_segments, within_variance
 
@@ -116,8 +116,72 @@ def _payload_series(recording: Recording, payload) -> tuple[np.ndarray, np.ndarr
     return mass, com
 
 
+#: Sliding samples a joint needs for its sliding friction to be fitted.
+MIN_SLIDING = 20
+
+
+def _sliding_friction(cal: ServoCalibration, j: int, slides, load: bool):
+    """``cal`` with joint j's sliding friction fitted on the samples where it
+    slides, the gain, offset and back-EMF of the holds fixed: what the
+    calibrated reading exceeds the model's torque by there, ``d·coulomb +
+    d·load_friction·|τ| + b·v`` (d the sign of v; ``load``: with the
+    load-dependent term), regressed by weighted least squares (each sample
+    by its noise and its timing, as the batch fit weighs it) with every term
+    ≥ 0 (friction opposes the motion). The holds' direction term stays as
+    their ``hold``. Unchanged with fewer than :data:`MIN_SLIDING` samples."""
+    rows = []
+    for data, model in slides:
+        sliding = data.sliding[:, j]
+        if not sliding.any():
+            continue
+        reading = data.reading[:, j]
+        change = cal.gain * half_change(reading)
+        spread = data.acceleration_std[:, j] ** 2 + change**2
+        rows.append(
+            np.column_stack(
+                [
+                    model[:, j],
+                    reading,
+                    data.friction_side[:, j],
+                    data.velocity[:, j],
+                    spread,
+                ]
+            )[sliding]
+        )
+    if not rows or sum(len(r) for r in rows) < MIN_SLIDING:
+        return cal
+    model, reading, side, speed, spread = np.concatenate(rows).T
+    excess = (
+        cal.direction * cal.gain * reading + cal.offset - cal.damping * speed - model
+    )
+    weight = 1.0 / np.sqrt((cal.noise_std or 0.0) ** 2 + spread + 1e-12)
+    columns = {"coulomb": side, "viscous": speed}
+    if load:
+        columns["load_friction"] = side * np.abs(model)
+    while columns:
+        design = np.column_stack(list(columns.values())) * weight[:, None]
+        coef, *_ = np.linalg.lstsq(design, excess * weight, rcond=None)
+        negative = [k for k, c in zip(columns, coef, strict=True) if c < 0]
+        if not negative:
+            break
+        del columns[negative[0]]
+    coef = dict(zip(columns, coef if columns else [], strict=True))
+    load_friction = coef.get("load_friction", cal.load_friction)
+    if not load_friction < 1.0:
+        raise Undetermined("load_friction", load_friction, _LOAD_REASON)
+    return replace(
+        cal,
+        hold=cal.rest_term,
+        coulomb=float(coef.get("coulomb", 0.0)),
+        damping=cal.damping + float(coef.get("viscous", 0.0)),
+        load_friction=float(load_friction),
+    )
+
+
 def _back_emf(arm: ArmModel, servos) -> np.ndarray:
-    """Each joint's datasheet back-EMF [N·m·s/rad] (zeros without servos)."""
+    """Each joint's datasheet back-EMF [N·m·s/rad] (zeros without servos,
+    and for a servo read by its current or PWM duty: decoded through the DC
+    motor, those readings hold the back-EMF already)."""
     if servos is None:
         return np.zeros(arm.nq)
     servos = list(servos)
@@ -128,58 +192,72 @@ def _back_emf(arm: ArmModel, servos) -> np.ndarray:
         if not isinstance(servo, str | ServoSpec):
             raise InvalidInput("servos", servo, "needs ServoSpec or servo names")
         specs.append(servo_spec(servo))  # names in any case; unknown: listed
-    return np.array([spec.back_emf for spec in specs])
+    return np.array(
+        [spec.back_emf if spec.reading == "load" else 0.0 for spec in specs]
+    )
 
 
 def _fit_joint(
     reading: np.ndarray, model: np.ndarray, motion=None, load: bool = False
 ) -> ServoCalibration:
-    """Fit ``model ≈ slope·reading + offset − coulomb·motion`` over segments
-    (``load``: ``− load_friction·motion·|model|`` too).
+    """Fit ``model ≈ direction·gain·reading + offset − coulomb·motion`` over
+    segments (``load``: ``− load_friction·motion·|model|`` too).
 
-    ``motion`` is each segment's mean friction side (the direction term's
-    sign, :func:`~estimator.segments.friction_side`); the friction terms are
-    kept where the segments were reached both ways and the data show them:
-    a positive coefficient beyond twice its standard error (else it is 0 and
-    the hysteresis stays in the band). The model's torque is exact, so
-    ``|model|`` as a regressor adds no errors in variables.
+    The reading is regressed on the model, ``reading = (model − offset +
+    coulomb·motion + load_friction·motion·|model|) / (direction·gain)``: the
+    model's torque is exact and the readings carry the friction each
+    segment holds, so the other way round that scatter would shrink the
+    gain (errors in variables: on a servo whose stuck gears hold a third of
+    the load, by a factor of four). ``motion`` is each segment's mean
+    friction side (the direction term's sign,
+    :func:`~estimator.segments.friction_side`). Where the segments were
+    reached both ways the direction term is fitted, of either sign (negative:
+    ``ServoCalibration.hold``), and the load-dependent one where the data
+    show it: positive, beyond twice its standard error.
     """
     motion = None if motion is None else np.asarray(motion, dtype=float)
-    columns = {"slope": reading, "offset": np.ones_like(reading)}
+    columns = {"slope": model, "level": np.ones_like(model)}
     if motion is not None and np.ptp(motion) > 0.5:
-        columns["coulomb"] = -motion
+        columns["coulomb"] = motion
         if load:
-            columns["load_friction"] = -motion * np.abs(model)
+            columns["load_friction"] = motion * np.abs(model)
     while True:
         design = np.column_stack(list(columns.values()))
-        coef, *_ = np.linalg.lstsq(design, model, rcond=None)
-        dof = max(len(model) - design.shape[1], 1)
-        sigma2 = np.sum((model - design @ coef) ** 2) / dof
+        coef, *_ = np.linalg.lstsq(design, reading, rcond=None)
+        dof = max(len(reading) - design.shape[1], 1)
+        sigma2 = np.sum((reading - design @ coef) ** 2) / dof
         std_error = np.sqrt(sigma2 * np.diag(np.linalg.pinv(design.T @ design)))
-        weak = [
-            k
-            for k, c, e in zip(columns, coef, std_error, strict=True)
-            if k in ("coulomb", "load_friction") and not c > 2.0 * e
-        ]  # unseen, or unphysical (< 0)
+        # in joint torque: each coefficient over the slope's (its sign the
+        # direction's). The rest term stays, of either sign (a joint may stop
+        # short of its equilibrium or coast past it): left out, what it holds
+        # would bias the gain. The load-dependent one is left out unless the
+        # data show it, positive (physical) beyond twice its standard error
+        in_torque = zip(columns, coef / coef[0], std_error / abs(coef[0]), strict=True)
+        weak = [k for k, c, e in in_torque if k == "load_friction" and not c > 2.0 * e]
         if not weak:
             break
         del columns[weak[-1]]
     coef = dict(zip(columns, coef, strict=True))
-    slope, offset = coef["slope"], coef["offset"]
+    slope = coef["slope"]
     if slope == 0.0 or not np.isfinite(slope):
         raise NotEnoughData(2, 1, "the readings do not vary: the gain is undetermined")
-    if not coef.get("load_friction", 0.0) < 1.0:
-        raise Undetermined("load_friction", coef["load_friction"], _LOAD_REASON)
-    fitted = design @ np.array(list(coef.values()))
-    friction = float(np.quantile(np.abs(model - fitted), FRICTION_QUANTILE))
-    return ServoCalibration(
-        gain=abs(float(slope)),
-        offset=float(offset),
-        friction=friction,
+    load_friction = coef.get("load_friction", 0.0) / slope
+    if not load_friction < 1.0:
+        raise Undetermined("load_friction", load_friction, _LOAD_REASON)
+    # held still, the fit sees the rest term; the sliding friction it stands
+    # for where positive (static holds show no sliding)
+    rest = float(coef.get("coulomb", 0.0) / slope)
+    cal = ServoCalibration(
+        gain=1.0 / abs(float(slope)),
+        offset=-float(coef["level"] / slope),
         direction=1 if slope > 0 else -1,
-        coulomb=float(coef.get("coulomb", 0.0)),
-        load_friction=float(coef.get("load_friction", 0.0)),
+        coulomb=max(rest, 0.0),
+        load_friction=float(load_friction),
+        hold=rest if rest < 0 else None,
     )
+    held = model - cal.load_torque(reading, 0.0 if motion is None else motion)
+    friction = float(np.quantile(np.abs(held), FRICTION_QUANTILE))
+    return replace(cal, friction=friction)
 
 
 def calibrate(
@@ -203,26 +281,30 @@ def calibrate(
     Coulomb and viscous friction (:func:`estimator.moving_calibration.
     calibrate_moving`): for a bench or a manoeuvre that never holds still.
 
-    The data are cut into static segments (one load, one run, the joints
-    still: :func:`~estimator.segments.static_segments`). On
-    each, the model's torque (arm plus the known payload, exactly) and the
-    mean servo reading are compared, and ``τ_model ≈ direction·gain·reading
-    + offset − coulomb·d`` is fitted over the segments, d the sign of the
-    joint's last motion (lifted into a pose a servo reads high by its gear
-    friction, sagged into it low; as in the estimators, the velocity's sign
-    where a joint slides and 0 where the UAV shakes and it does not,
-    :func:`~estimator.segments.friction_side`, so a segment's d is its
-    mean); ``coulomb`` is fitted
-    where segments were reached both ways. Means, not samples: a servo's
-    reading jitters (an AX-18A's compliance controller hunts around its goal)
-    and regressing on noisy readings would shrink the gain. What is left per
-    segment is the friction held at that pose: the band is the 99th
-    percentile of it. The jitter within segments is reported as the noise.
-    Include no-load runs and several poses: the gain is fixed by how the
-    torque varies, the offset by its level. Given the servos, each joint's
-    ``damping`` (the motor's back-EMF) is ``gain · spec.back_emf``, from the
-    datasheet (static segments hold too little motion to fit it), and the
-    fit is on the reading less it.
+    The held samples (no joint faster than ``REST_SPEED``) are cut into
+    static segments (one load, one run, the joints still:
+    :func:`~estimator.segments.static_segments`). On each, the model's
+    torque (arm plus the known payload, exactly) and the mean servo reading
+    are compared, and ``τ_model ≈ direction·gain·reading + offset − hold·d``
+    is fitted over the segments, d the side of the joint's last motion (the
+    estimators' rule, :func:`~estimator.segments.friction_side`; a
+    segment's d is its mean) where segments were reached both ways: a
+    servo whose controller stops short reads high after a lift (the paper's
+    MX-28), one whose rotor coasts past reads low (a heavy-rotored MX-106).
+    Means, not samples: a servo's reading jitters (an AX-18A's compliance
+    controller hunts around its goal), and each segment's mean stands for
+    its samples; the readings are regressed on the model (exact), so that
+    neither their jitter nor the friction each segment holds shrinks the
+    gain (:func:`_fit_joint`). What is left per segment is the friction held
+    at that pose: the band is the 99th percentile of it. The jitter within
+    segments is reported as the noise. The samples where a joint slides
+    (the moves between holds) then give its sliding friction, the gain and
+    offset held (:func:`_sliding_friction`). Include no-load runs and
+    several poses: the gain is fixed by how the torque varies, the offset
+    by its level. Given servos read by their Present Load (a duty), each
+    joint's ``damping`` (the motor's back-EMF) is ``gain · spec.back_emf``,
+    from the datasheet, and the fit is on the reading less it (a current or
+    PWM reading holds it already).
 
     Args:
         arm: The arm model.
@@ -264,18 +346,26 @@ def calibrate(
     load = friction == "load"
     back_emf = _back_emf(arm, servos)
     readings, models, poses, masses, runs, motions, speeds = ([] for _ in range(7))
+    slides = []  # the sliding samples, for the sliding friction
     for i, (recording, payload) in enumerate(zip(recordings, payloads, strict=True)):
         usable = recording.select(~recording.saturated.any(axis=1))
         mass, com = _payload_series(usable, payload)
         data = regression_data(arm, usable)
         pis = point_mass_parameters(np.column_stack([mass, com]).T).T  # (N, 10)
-        models.append(data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis))
-        readings.append(data.reading)
-        motions.append(data.friction_side)
-        speeds.append(data.velocity)
-        poses.append(usable.q)
-        masses.append(mass)
-        runs.append(np.full(len(mass), i))
+        # held poses only: a joint that slides (a move between poses) is
+        # the moving calibration's (its torque rests on accelerations
+        # differenced from Present Speed); its side is kept for the holds
+        # after it (friction_side, on every sample)
+        held = ~data.sliding.any(axis=1)
+        model = data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis)
+        slides.append((data, model))
+        models.append(model[held])
+        readings.append(data.reading[held])
+        motions.append(data.friction_side[held])
+        speeds.append(data.velocity[held])
+        poses.append(usable.q[held])
+        masses.append(mass[held])
+        runs.append(np.full(int(held.sum()), i))
     reading, model, pose, mass, run, motion, speed = (
         np.concatenate(x)
         for x in (readings, models, poses, masses, runs, motions, speeds)
@@ -361,6 +451,7 @@ def calibrate(
         )
         for cal, s, b in zip(fitted, noise_std, own, strict=True)
     ]
+    fitted = [_sliding_friction(cal, j, slides, load) for j, cal in enumerate(fitted)]
     return CalibrationResult(
         calibrations=dict(zip(arm.joint_names, fitted, strict=True)),
         residual_rms=residual_rms,

@@ -226,4 +226,4 @@ def _fit(model, reading, side, speed, load: bool = False) -> ServoCalibration:
 
 def _apply(cal: ServoCalibration, reading, side, speed) -> np.ndarray:
     """The joint torque the calibration makes of the readings [N·m]."""
-    return cal.load_torque(reading, side, speed)
+    return cal.load_torque(reading, side, speed, np.abs(speed) > REST_SPEED)

@@ -206,6 +206,7 @@ PARAM_BLOCKS = (
     ("known_com", 3, "the known centre of mass [m, tool frame] (if com_known)"),
     # appended for the load-dependent friction (issue 12)
     ("load_friction", "nq", "friction growth with the load torque, d·L·|τ| [-]"),
+    ("hold", "nq", "direction term of a joint at rest, d·hold, signed [N·m]"),
 )
 
 OUTPUT = Layout("output", OUTPUT_BLOCKS)

@@ -276,7 +276,10 @@ def build_step_function(arm) -> ca.Function:
     # its last motion's, unknown (0, coulomb² in the band) where the UAV shakes
     unknown = shaking * (1 - turning)
     side = ca.if_else(turning, ca.sign(v), motion * (1 - unknown))
-    y_load = tau_cal - side * par[lay_p.coulomb] - par[lay_p.damping] * v
+    # the direction term: Coulomb friction where the joint turns, its rest
+    # term (ServoCalibration.rest_term, signed) where it holds still
+    term = ca.if_else(turning, par[lay_p.coulomb], par[lay_p.hold])
+    y_load = tau_cal - side * term - par[lay_p.damping] * v
     # load-dependent friction: y_load = τ + side·L·|τ| (ServoCalibration.load_torque)
     y_load = y_load / (1.0 + side * par[lay_p.load_friction] * ca.sign(y_load))
     y = y_load - tau_arm
@@ -287,7 +290,7 @@ def build_step_function(arm) -> ca.Function:
     # stuck, its reading anywhere in the band)
     sliding = turning * travelled
     band = (1 - sliding) * par[lay_p.friction] ** 2 / 3.0
-    bias = ca.diag(band + unknown * par[lay_p.coulomb] ** 2)
+    bias = ca.diag(band + unknown * par[lay_p.hold] ** 2)
     sigma2 = ca.diag(par[lay_p.noise_std] ** 2)  # Rσ [N²·m²]
     noise = bias + sigma2
     # -- change detection: z is the mass correction a fresh filter (P0) would

@@ -176,6 +176,7 @@ def step_parameters(
     keys = ("gain", "offset", "friction", "direction", "coulomb", "damping")
     for key in (*keys, "load_friction"):
         params[getattr(lay, key)] = [getattr(c, key) for c in cal]
+    params[lay.hold] = [c.rest_term for c in cal]
     sigma = default_noise(arm, calibration, noise_std)
     if not (np.isfinite(sigma) & (sigma > 0)).all():
         raise InvalidInput("noise_std", noise_std, f"needs {nq} values > 0 [N·m]")

@@ -24,7 +24,7 @@ from dynamics.servo import ServoCalibration
 
 from .exceptions import BadShape
 from .recording import Recording
-from .segments import friction_side, segment_means
+from .segments import REST_SPEED, friction_side, segment_means
 
 #: Pinocchio's order of the inertia entries in π, as (row, column).
 _INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
@@ -87,6 +87,8 @@ class RegressionData:
             not slide under a shaking UAV): the fits widen its band there.
         velocity: Joint velocities (N, nq) [rad/s], for the motor's
             back-EMF (``ServoCalibration.damping``).
+        acceleration_std: What the samples' accelerations leave uncertain
+            in the arm's torque (N, nq) [N·m] (:func:`acceleration_std`).
     """
 
     regressor: np.ndarray
@@ -95,14 +97,37 @@ class RegressionData:
     friction_side: np.ndarray
     side_unknown: np.ndarray
     velocity: np.ndarray
+    acceleration_std: np.ndarray
 
     def calibrated(self, calibrations: list[ServoCalibration]) -> np.ndarray:
-        """Calibrated load torques (N, nq) [N·m], Coulomb and back-EMF taken out."""
+        """Calibrated load torques (N, nq) [N·m], the direction term and
+        back-EMF taken out (a joint faster than ``REST_SPEED`` slides)."""
+        sliding = self.sliding
         return np.column_stack(
             [
                 cal.load_torque(
-                    self.reading[:, j], self.friction_side[:, j], self.velocity[:, j]
+                    self.reading[:, j],
+                    self.friction_side[:, j],
+                    self.velocity[:, j],
+                    sliding[:, j],
                 )
+                for j, cal in enumerate(calibrations)
+            ]
+        )
+
+    @property
+    def sliding(self) -> np.ndarray:
+        """(N, nq) where a joint slides: faster than ``REST_SPEED`` (the rule
+        of :func:`~estimator.segments.friction_side`)."""
+        return np.abs(self.velocity) > REST_SPEED
+
+    def direction_terms(self, calibrations: list[ServoCalibration]) -> np.ndarray:
+        """Each sample's direction term (N, nq) [N·m]: the side times the
+        Coulomb friction where a joint slides, its rest term at rest."""
+        sliding = self.sliding
+        return self.friction_side * np.column_stack(
+            [
+                np.where(sliding[:, j], cal.coulomb, cal.rest_term)
                 for j, cal in enumerate(calibrations)
             ]
         )
@@ -143,7 +168,46 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
         side,
         unknown,
         np.zeros((n, arm.nq)) if recording.v is None else np.asarray(recording.v),
+        acceleration_std(arm, recording),
     )
+
+
+def half_change(values: np.ndarray) -> np.ndarray:
+    """Half the change of each row since the one before (N, ...), 0 for the
+    first: what a value that stands for the interval before its sample, or
+    was taken at another moment of it, may be off by at that sample."""
+    out = np.zeros_like(values, dtype=float)
+    out[1:] = 0.5 * np.abs(np.diff(values, axis=0))
+    return out
+
+
+def acceleration_std(arm: ArmModel, recording: Recording) -> np.ndarray:
+    """The arm's torque uncertainty from the samples' accelerations (N, nq)
+    [N·m].
+
+    A servo log's accelerations are derived: differenced from Present Speed
+    (the mean over the interval before the sample, not the sample's) or
+    filtered from the positions. Each is taken as uncertain by half its
+    change since the sample before, σ_a = |a_k − a_{k−1}| / 2 per joint
+    (:func:`half_change`; 0 at rest), and that reaches the torque
+    through the arm's mass matrix: ``σ_τj² = Σ_i (M_ji σ_ai)²`` (the
+    payload's own inertia, unknown, left out). A moving arm's samples
+    weigh in the fits by what they are sure of, not as held ones.
+    """
+    n, nq = len(recording), arm.nq
+    out = np.zeros((n, nq))
+    if recording.a is None or n < 2:
+        return out
+    a = np.asarray(recording.a, dtype=float)
+    sigma = half_change(a)
+    squares: dict[bytes, np.ndarray] = {}  # encoder ticks repeat: M per pose
+    q = np.asarray(recording.q, dtype=float)
+    for k in np.flatnonzero(sigma.any(axis=1)):
+        key = q[k].tobytes()
+        if key not in squares:
+            squares[key] = np.square(arm.mass_matrix(q[k]))
+        out[k] = np.sqrt(squares[key] @ sigma[k] ** 2)
+    return out
 
 
 def hold_static_poses(

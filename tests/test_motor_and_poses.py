@@ -68,7 +68,9 @@ def calibrations(paper_arm):
 def test_batch_takes_the_back_emf_out(paper_arm, calibrations):
     with_emf, without = calibrations
     rec = _lifting(paper_arm, DAMPING)
-    fit = BatchEstimator(paper_arm, with_emf, com_bounds=CENTRED).fit(rec)
+    # analytic accelerations, readings at the sample's instant: no timing
+    # error to weigh by (timing=False)
+    fit = BatchEstimator(paper_arm, with_emf, com_bounds=CENTRED, timing=False).fit(rec)
     # noise-free, exact model: IPOPT's result is polished to round-off
     assert fit.mass == pytest.approx(PAYLOAD.mass, abs=1e-9)
     biased = BatchEstimator(paper_arm, without, com_bounds=CENTRED).fit(rec)
@@ -527,7 +529,9 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
         n: ServoCalibration(coulomb=coulomb, friction=0.002)
         for n in paper_arm.joint_names
     }
-    fit = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(rec)
+    # analytic accelerations, readings at the sample's instant: no timing
+    exact = dict(noise_std=0.002, com_bounds=CENTRED, timing=False)
+    fit = BatchEstimator(paper_arm, cal, **exact).fit(rec)
     tuning = dict(prior_std=CENTRED_PRIOR, noise_std=0.002)  # σ [N·m]
     online = OnlineEstimator(paper_arm, cal, **tuning).run(rec)[-1]
     # noise-free: 0.05 g off for the batch fit (the 12 % of samples at the
@@ -554,7 +558,7 @@ def test_a_sliding_joint_holds_its_friction_against_its_velocity(paper_arm):
     # the same data without the speeds (the accelerations kept): no joint
     # slides, the side is unknown under the shaking, and the friction,
     # correlated with the load, is read as mass
-    blind = BatchEstimator(paper_arm, cal, noise_std=0.002, com_bounds=CENTRED).fit(
+    blind = BatchEstimator(paper_arm, cal, **exact).fit(
         Recording(t, q, reading, a=a, base=base)
     )
     assert abs(blind.mass - PAYLOAD.mass) > 3 * blind.mass_std

@@ -60,6 +60,7 @@ _PARAM_UNITS = {
     "offset": "N.m",
     "friction": "N.m",
     "coulomb": "N.m",
+    "hold": "N.m",
     "noise_std": "N.m",
     "saturation": "N.m",
     "process_noise_mass": "kg/s0.5",

@@ -16,8 +16,9 @@ from dynamics.exceptions import InvalidInput
 from .spec import _finite, _out
 
 _FILE_FORMAT = "skyscale-servo-calibration"
-#: Version written (4 marks files that may hold ``load_friction`` and
-#: ``gain_std``, 3 ``noise_std``, 2 ``damping``); the older ones read too.
+#: Version written (4 marks files that may hold ``load_friction``,
+#: ``gain_std`` and ``hold``, 3 ``noise_std``, 2 ``damping``); the older
+#: ones read too.
 _FILE_VERSION = 4
 _READ_VERSIONS = (1, 2, 3, 4)
 _REAL_TYPES = (int, float, np.integer, np.floating)
@@ -73,6 +74,15 @@ class ServoCalibration:
             in direction d with load torque τ reads
             ``d·(coulomb + load_friction·|τ|)`` above it; see
             :meth:`load_torque`. In [0, 1).
+        hold: The direction term of a joint at rest [N·m], signed: a joint
+            that came to rest moving in direction d reads ``d·hold`` above
+            its load (``None``, the default: ``coulomb``). Positive where the
+            controller stops short and the gears hold the rest (the paper's
+            MX-28: lifted into place it reads high); negative where the
+            rotor's inertia carries the joint past the controller's
+            equilibrium before the gears stick (a heavy-rotored MX-106:
+            lifted into place it reads low). A sliding joint's friction is
+            ``coulomb``, which opposes the motion: never negative.
         gain_std: The calibration's gain error, relative [-]: on a recording
             it was not fitted on, the calibrated torque is off by a factor
             ``1 + δ`` with δ of this std, held over the recording
@@ -89,6 +99,7 @@ class ServoCalibration:
     bias_std: float | None = None
     load_friction: float = 0.0
     gain_std: float | None = None
+    hold: float | None = None
 
     def __post_init__(self) -> None:
         # Normalised to plain floats/ints so to_dict() is always JSON-ready.
@@ -116,6 +127,14 @@ class ServoCalibration:
         if self.gain_std is not None:
             gain_std = _real("gain_std", self.gain_std, non_negative=True)
             object.__setattr__(self, "gain_std", gain_std)
+        if self.hold is not None:
+            object.__setattr__(self, "hold", _real("hold", self.hold))
+
+    @property
+    def rest_term(self) -> float:
+        """The direction term of a joint at rest [N·m]: ``hold``, or
+        ``coulomb`` where no hold was fitted."""
+        return self.coulomb if self.hold is None else self.hold
 
     def apply(self, torque_reading):
         """Joint torque in [N·m] = direction·gain·reading + offset.
@@ -125,10 +144,11 @@ class ServoCalibration:
         arr, scalar = _finite(torque_reading, "torque_reading")
         return _out(self.direction * self.gain * arr + self.offset, scalar)
 
-    def load_torque(self, torque_reading, last_motion, velocity=0.0):
+    def load_torque(self, torque_reading, last_motion, velocity=0.0, sliding=False):
         """The joint's load torque [N·m].
 
-        :meth:`apply` less ``last_motion·coulomb`` and less
+        :meth:`apply` less the direction term (``last_motion·coulomb`` where
+        the joint slides, ``last_motion·``:attr:`rest_term` at rest) and less
         ``damping·velocity``; with ``load_friction`` L that is y, and the
         load torque τ solves ``y = τ + last_motion·L·|τ|``:
         ``τ = y / (1 + last_motion·L·sign(y))`` (L < 1 keeps sign(τ) =
@@ -141,11 +161,14 @@ class ServoCalibration:
                 last motion at rest (0: unknown, no correction).
             velocity: Joint velocity in [rad/s], URDF sense (default 0: no
                 back-EMF taken off).
+            sliding: Where the joint slides (bool, or an array of them);
+                default at rest.
         """
         arr, scalar = _finite(torque_reading, "torque_reading")
         motion, _ = _finite(last_motion, "last_motion")
         speed, _ = _finite(velocity, "velocity")
-        torque = self.apply(arr) - motion * self.coulomb - self.damping * speed
+        term = np.where(sliding, self.coulomb, self.rest_term)
+        torque = self.apply(arr) - motion * term - self.damping * speed
         if self.load_friction:
             torque = torque / (1.0 + motion * self.load_friction * np.sign(torque))
         return _out(torque, scalar)
@@ -160,9 +183,9 @@ class ServoCalibration:
 
     def to_dict(self) -> dict[str, float | int]:
         """Return the fields as a JSON-ready dict (``noise_std``,
-        ``bias_std`` and ``gain_std`` only if known)."""
+        ``bias_std``, ``gain_std`` and ``hold`` only if known)."""
         out = asdict(self)
-        for key in ("noise_std", "bias_std", "gain_std"):
+        for key in ("noise_std", "bias_std", "gain_std", "hold"):
             if out[key] is None:
                 del out[key]
         return out
