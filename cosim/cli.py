@@ -296,6 +296,10 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     for name, cal in result.calibrations.items():
         gain_error = "" if cal.gain_std is None else f" ± {100 * cal.gain_std:.1f} %"
         load = f"  load friction {cal.load_friction:.3f}" if cal.load_friction else ""
+        if cal.stribeck:
+            load += (
+                f"  stribeck {cal.stribeck:.4f} N·m at {cal.stribeck_speed:.2f} rad/s"
+            )
         print(
             f"{name:<12} gain {cal.gain:.4f}{gain_error}  direction "
             f"{cal.direction:+d}  offset {cal.offset:+.4f} N·m  friction "
@@ -672,9 +676,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--friction",
         choices=FRICTION_FAMILIES,
         default="coulomb",
-        help="friction family: coulomb (Coulomb, and viscous with --moving; the "
-        "BAM authors' M1) or load (plus friction growing with the gears' "
-        "torque, their M3)",
+        help="friction family (the BAM authors' M1-M4): coulomb (Coulomb and "
+        "viscous), stribeck (plus friction growing as a sliding joint slows), "
+        "load (plus friction growing with the gears' torque), stribeck-load",
     )
     cal.set_defaults(run=_cmd_calibrate)
 

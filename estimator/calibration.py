@@ -18,7 +18,12 @@ from dynamics.servo import (
 )
 
 from .exceptions import NotEnoughData, Undetermined
-from .moving_calibration import _LOAD_REASON, FRICTION_FAMILIES, calibrate_moving
+from .moving_calibration import (
+    _LOAD_REASON,
+    FRICTION_FAMILIES,
+    STRIBECK_GRID,
+    calibrate_moving,
+)
 from .payload_model import half_change, point_mass_parameters, regression_data
 from .recording import Recording, check_arm
 from .segments import pose_groups, segment_rows, static_segments, within_variance
@@ -120,13 +125,17 @@ def _payload_series(recording: Recording, payload) -> tuple[np.ndarray, np.ndarr
 MIN_SLIDING = 20
 
 
-def _sliding_friction(cal: ServoCalibration, j: int, slides, load: bool):
+def _sliding_friction(
+    cal: ServoCalibration, j: int, slides, load: bool, stribeck: bool = False
+):
     """``cal`` with joint j's sliding friction fitted on the samples where it
     slides, the gain, offset and back-EMF of the holds fixed: what the
     calibrated reading exceeds the model's torque by there, ``d·coulomb +
     d·load_friction·|τ| + b·v`` (d the sign of v; ``load``: with the
-    load-dependent term), regressed by weighted least squares (each sample
-    by its noise and its timing, as the batch fit weighs it) with every term
+    load-dependent term; ``stribeck``: with the Stribeck term, its speed and
+    exponent the best of ``STRIBECK_GRID``), regressed by weighted least
+    squares (each sample by its noise and its timing, as the batch fit
+    weighs it) with every term
     ≥ 0 (friction opposes the motion). The holds' direction term stays as
     their ``hold``. Unchanged with fewer than :data:`MIN_SLIDING` samples."""
     rows = []
@@ -155,9 +164,42 @@ def _sliding_friction(cal: ServoCalibration, j: int, slides, load: bool):
         cal.direction * cal.gain * reading + cal.offset - cal.damping * speed - model
     )
     weight = 1.0 / np.sqrt((cal.noise_std or 0.0) ** 2 + spread + 1e-12)
+    shapes = STRIBECK_GRID if stribeck else (None,)
+    fits = [
+        _weighted_friction(excess, weight, side, speed, model, load, shape)
+        for shape in shapes
+    ]
+    coef, _, shape = min(fits, key=lambda fit: fit[1])
+    load_friction = coef.get("load_friction", cal.load_friction)
+    if not load_friction < 1.0:
+        raise Undetermined("load_friction", load_friction, _LOAD_REASON)
+    extra = {}
+    if "stribeck" in coef:
+        extra = dict(
+            stribeck=float(coef["stribeck"]),
+            stribeck_speed=shape[0],
+            stribeck_exponent=shape[1],
+        )
+    return replace(
+        cal,
+        hold=cal.rest_term,
+        coulomb=float(coef.get("coulomb", 0.0)),
+        damping=cal.damping + float(coef.get("viscous", 0.0)),
+        load_friction=float(load_friction),
+        **extra,
+    )
+
+
+def _weighted_friction(excess, weight, side, speed, model, load, shape):
+    """One weighted fit of :func:`_sliding_friction` (``shape``: the
+    Stribeck (v_s, α), or None): (coefficients by name, weighted residual
+    sum of squares, shape). Negative terms are left out one by one."""
     columns = {"coulomb": side, "viscous": speed}
+    if shape is not None:
+        columns["stribeck"] = side * np.exp(-((np.abs(speed) / shape[0]) ** shape[1]))
     if load:
         columns["load_friction"] = side * np.abs(model)
+    coef = np.zeros(0)
     while columns:
         design = np.column_stack(list(columns.values())) * weight[:, None]
         coef, *_ = np.linalg.lstsq(design, excess * weight, rcond=None)
@@ -165,17 +207,11 @@ def _sliding_friction(cal: ServoCalibration, j: int, slides, load: bool):
         if not negative:
             break
         del columns[negative[0]]
-    coef = dict(zip(columns, coef if columns else [], strict=True))
-    load_friction = coef.get("load_friction", cal.load_friction)
-    if not load_friction < 1.0:
-        raise Undetermined("load_friction", load_friction, _LOAD_REASON)
-    return replace(
-        cal,
-        hold=cal.rest_term,
-        coulomb=float(coef.get("coulomb", 0.0)),
-        damping=cal.damping + float(coef.get("viscous", 0.0)),
-        load_friction=float(load_friction),
-    )
+    fitted = dict(zip(columns, coef if columns else [], strict=True))
+    left = excess * weight
+    if columns:
+        left = left - np.column_stack(list(columns.values())) * weight[:, None] @ coef
+    return fitted, float(left @ left), shape
 
 
 def _back_emf(arm: ArmModel, servos) -> np.ndarray:
@@ -316,13 +352,17 @@ def calibrate(
             name (``"MX-28"``, ``"mx-106"``: :func:`dynamics.servo.servo_spec`);
             None: no back-EMF term (``damping`` 0).
         transient: Seconds cut after each load change [s], ≥ 0.
-        friction: The friction family: ``"coulomb"`` (Coulomb, and viscous
-            with ``moving``: the BAM authors' M1) or ``"load"``, which adds
-            the load-dependent friction (their M3: ``load_friction``, a
-            Coulomb friction that grows with the torque the gears carry;
-            on static holds it needs each pose reached both ways at
-            several loads, and is kept where the data show it as the
-            Coulomb term is).
+        friction: The friction family (``FRICTION_FAMILIES``, the BAM
+            authors' M1–M4): ``"coulomb"`` (Coulomb and viscous, M1),
+            ``"stribeck"`` (a friction that grows as a sliding joint slows,
+            M2: ``stribeck``, its speed and exponent fitted over a grid),
+            ``"load"`` (a Coulomb friction that grows with the torque the
+            gears carry, M3: ``load_friction``; on static holds it needs each
+            pose reached both ways at several loads, and is kept where the
+            data show it) or ``"stribeck-load"`` (both, M4). Their M5 and M6
+            (directional and quadratic load friction) split the gears'
+            torque into the motor's and the load's, which the readings give
+            only as one: not fitted.
 
     Returns:
         The calibrations with their in-sample and cross-validated errors.
@@ -343,7 +383,7 @@ def calibrate(
     recordings, payloads = _cut_transients(recordings, payloads, transient)
     if moving:  # the fitted viscous term holds the back-EMF too
         return calibrate_moving(arm, recordings, payloads, friction)
-    load = friction == "load"
+    load, stribeck = "load" in friction, "stribeck" in friction
     back_emf = _back_emf(arm, servos)
     readings, models, poses, masses, runs, motions, speeds = ([] for _ in range(7))
     slides = []  # the sliding samples, for the sliding friction
@@ -451,7 +491,10 @@ def calibrate(
         )
         for cal, s, b in zip(fitted, noise_std, own, strict=True)
     ]
-    fitted = [_sliding_friction(cal, j, slides, load) for j, cal in enumerate(fitted)]
+    fitted = [
+        _sliding_friction(cal, j, slides, load, stribeck)
+        for j, cal in enumerate(fitted)
+    ]
     return CalibrationResult(
         calibrations=dict(zip(arm.joint_names, fitted, strict=True)),
         residual_rms=residual_rms,

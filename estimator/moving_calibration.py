@@ -42,9 +42,17 @@ from .recording import Recording
 from .segments import REST_SPEED
 
 #: The friction families :func:`calibrate_moving` and
-#: :func:`estimator.calibrate` fit: Coulomb and viscous (BAM M1), and
-#: load-dependent on top (M3).
-FRICTION_FAMILIES = ("coulomb", "load")
+#: :func:`estimator.calibrate` fit, the BAM authors' M1–M4: Coulomb and
+#: viscous (M1), Stribeck on top (M2), load-dependent (M3), both (M4).
+FRICTION_FAMILIES = ("coulomb", "stribeck", "load", "stribeck-load")
+
+#: The Stribeck speeds [rad/s] and exponents the fits try: BAM's identified
+#: speeds (1.1–4.2 rad/s) and exponents (1.2–3.0) lie within.
+STRIBECK_GRID = tuple(
+    (float(v_s), alpha)
+    for v_s in np.geomspace(0.05, 5.0, 11)
+    for alpha in (1.0, 2.0, 3.0)
+)
 
 #: Why a load-dependent friction of 1 or more is refused.
 _LOAD_REASON = (
@@ -110,7 +118,8 @@ def calibrate_moving(
     model, side, reading, speed, run = (
         np.concatenate(x) for x in (models, sides, readings, speeds, runs)
     )
-    load = friction == "load"  # a family of FRICTION_FAMILIES (calibrate checks)
+    # a family of FRICTION_FAMILIES (calibrate checks)
+    load, stribeck = "load" in friction, "stribeck" in friction
     fitted, noise, residual_rms, cv_rms, used = [], [], [], [], 0
     gain_errors, biases = [], []
     for j, name in enumerate(arm.joint_names):
@@ -119,7 +128,7 @@ def calibrate_moving(
             raise NotEnoughData(10, int(sliding.sum()), f"sliding samples of {name}")
         used += int(sliding.sum())
         columns = (model[:, j], reading[:, j], side[:, j], speed[:, j])
-        cal = _fit(*(x[sliding] for x in columns), load)
+        cal = _fit(*(x[sliding] for x in columns), load, stribeck)
         left = model[:, j] - _apply(cal, *columns[1:])
         at_rest = ~sliding
         band = float(np.percentile(np.abs(left[at_rest]), 99)) if at_rest.any() else 0.0
@@ -133,7 +142,7 @@ def calibrate_moving(
             if train.sum() < 10 or test.sum() < 2:
                 continue
             try:
-                held = _fit(*(x[train] for x in columns), load)
+                held = _fit(*(x[train] for x in columns), load, stribeck)
             except (NotEnoughData, Undetermined):  # the others alone fix none
                 continue
             predicted = _apply(held, *(x[test] for x in columns[1:]))
@@ -181,12 +190,35 @@ def _held_std(estimates) -> float | None:
     return float(np.sqrt(max(np.sum(weights * excess) / np.sum(weights), 0.0)))
 
 
-def _fit(model, reading, side, speed, load: bool = False) -> ServoCalibration:
+def _fit(
+    model, reading, side, speed, load: bool = False, stribeck: bool = False
+) -> ServoCalibration:
     """The regression of the module doc (``load``: with the load-dependent
-    column ``side·|τ|``); a friction term fitted negative (friction that
-    would push the joint along) is left out and the rest fitted again
-    without it."""
+    column ``side·|τ|``; ``stribeck``: with the Stribeck column
+    ``side·exp(−(|v|/v_s)^α)``, its v_s and α the best of
+    :data:`STRIBECK_GRID`, the coefficient linear given them)."""
+    if not stribeck:
+        return _fit_shape(model, reading, side, speed, load, None)[0]
+    fits = []
+    for shape in STRIBECK_GRID:
+        try:
+            fits.append(_fit_shape(model, reading, side, speed, load, shape))
+        except (NotEnoughData, Undetermined):
+            continue
+    if not fits:  # every shape fails as the plain fit does: say why
+        return _fit_shape(model, reading, side, speed, load, None)[0]
+    return min(fits, key=lambda fit: fit[1])[0]
+
+
+def _fit_shape(model, reading, side, speed, load, shape):
+    """One fit of :func:`_fit` (``shape``: (v_s, α) of a Stribeck column, or
+    None): (the calibration, its residual sum of squares). A friction term
+    fitted negative (friction that would push the joint along) is left out
+    and the rest fitted again without it."""
     columns = {"slope": model, "level": np.ones_like(model), "c": side, "b": speed}
+    if shape is not None:
+        v_s, alpha = shape
+        columns["s"] = side * np.exp(-((np.abs(speed) / v_s) ** alpha))
     if load:
         columns["L"] = side * np.abs(model)
     while True:
@@ -197,7 +229,7 @@ def _fit(model, reading, side, speed, load: bool = False) -> ServoCalibration:
         coef = {
             k: v * direction for k, v in coef.items()
         }  # d·r = (τ − o + c s + b v)/g
-        negative = [k for k in ("c", "b", "L") if k in coef and coef[k] < 0]
+        negative = [k for k in ("c", "b", "s", "L") if k in coef and coef[k] < 0]
         if not negative:
             break
         del columns[negative[0]]
@@ -205,15 +237,22 @@ def _fit(model, reading, side, speed, load: bool = False) -> ServoCalibration:
         raise NotEnoughData(2, 1, "the readings do not follow the model's torque")
     gain = 1.0 / coef["slope"]
     load_friction = coef.get("L", 0.0) * gain
+    residual = reading - design @ values
     if "L" in columns:
         # refused where its 2σ interval reaches 1 (no physical value then)
         dof = max(len(reading) - design.shape[1], 1)
-        sigma2 = np.sum((reading - design @ values) ** 2) / dof
+        sigma2 = np.sum(residual**2) / dof
+        column = list(columns).index("L")
         inverse = np.linalg.pinv(design.T @ design)
-        load_std = np.sqrt(sigma2 * inverse[-1, -1]) * gain
+        load_std = np.sqrt(sigma2 * inverse[column, column]) * gain
         if not load_friction + 2.0 * load_std < 1.0:
             raise Undetermined("load_friction", load_friction, _LOAD_REASON)
-    return ServoCalibration(
+    stribeck = {}
+    if "s" in columns:
+        stribeck = dict(
+            stribeck=coef["s"] * gain, stribeck_speed=v_s, stribeck_exponent=alpha
+        )
+    cal = ServoCalibration(
         gain,
         -coef["level"] * gain,
         0.0,
@@ -221,7 +260,9 @@ def _fit(model, reading, side, speed, load: bool = False) -> ServoCalibration:
         coef.get("c", 0.0) * gain,
         coef.get("b", 0.0) * gain,
         load_friction=load_friction,
+        **stribeck,
     )
+    return cal, float(residual @ residual)
 
 
 def _apply(cal: ServoCalibration, reading, side, speed) -> np.ndarray:

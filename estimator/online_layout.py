@@ -207,6 +207,9 @@ PARAM_BLOCKS = (
     # appended for the load-dependent friction (issue 12)
     ("load_friction", "nq", "friction growth with the load torque, d·L·|τ| [-]"),
     ("hold", "nq", "direction term of a joint at rest, d·hold, signed [N·m]"),
+    ("stribeck", "nq", "Stribeck friction of a sliding joint [N·m]"),
+    ("stribeck_speed", "nq", "speed where the Stribeck term is 1/e of it [rad/s]"),
+    ("stribeck_exponent", "nq", "how sharply the Stribeck term falls [-]"),
 )
 
 OUTPUT = Layout("output", OUTPUT_BLOCKS)

@@ -278,7 +278,10 @@ def build_step_function(arm) -> ca.Function:
     side = ca.if_else(turning, ca.sign(v), motion * (1 - unknown))
     # the direction term: Coulomb friction where the joint turns, its rest
     # term (ServoCalibration.rest_term, signed) where it holds still
-    term = ca.if_else(turning, par[lay_p.coulomb], par[lay_p.hold])
+    stribeck = par[lay_p.stribeck] * ca.exp(
+        -((ca.fabs(v) / par[lay_p.stribeck_speed]) ** par[lay_p.stribeck_exponent])
+    )
+    term = ca.if_else(turning, par[lay_p.coulomb] + stribeck, par[lay_p.hold])
     y_load = tau_cal - side * term - par[lay_p.damping] * v
     # load-dependent friction: y_load = τ + side·L·|τ| (ServoCalibration.load_torque)
     y_load = y_load / (1.0 + side * par[lay_p.load_friction] * ca.sign(y_load))

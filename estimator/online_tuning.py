@@ -21,6 +21,9 @@ from .online_layout import param_layout
 from .payload_model import calibration_list
 from .segments import REST_SPEED, SHAKING
 
+#: A calibration's Stribeck fields, packed as they are.
+_STRIBECK = ("stribeck", "stribeck_speed", "stribeck_exponent")
+
 
 @dataclass(frozen=True)
 class OnlineTuning:
@@ -174,7 +177,7 @@ def step_parameters(
     cal = calibration_list(arm, calibration)
     params = np.zeros(lay.size)
     keys = ("gain", "offset", "friction", "direction", "coulomb", "damping")
-    for key in (*keys, "load_friction"):
+    for key in (*keys, "load_friction", *_STRIBECK):
         params[getattr(lay, key)] = [getattr(c, key) for c in cal]
     params[lay.hold] = [c.rest_term for c in cal]
     sigma = default_noise(arm, calibration, noise_std)

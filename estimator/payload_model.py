@@ -123,11 +123,15 @@ class RegressionData:
 
     def direction_terms(self, calibrations: list[ServoCalibration]) -> np.ndarray:
         """Each sample's direction term (N, nq) [N·m]: the side times the
-        Coulomb friction where a joint slides, its rest term at rest."""
+        sliding friction where a joint slides, its rest term at rest."""
         sliding = self.sliding
         return self.friction_side * np.column_stack(
             [
-                np.where(sliding[:, j], cal.coulomb, cal.rest_term)
+                np.where(
+                    sliding[:, j],
+                    cal.sliding_friction(self.velocity[:, j]),
+                    cal.rest_term,
+                )
                 for j, cal in enumerate(calibrations)
             ]
         )

@@ -29,7 +29,7 @@ from estimator import (
     calibrate,
     read_log,
 )
-from estimator.segments import friction_side
+from estimator.segments import REST_SPEED, friction_side
 
 DATA = Path(__file__).parent / "data"
 TRUE = ServoCalibration(
@@ -44,8 +44,10 @@ def pendulum():
 
 
 def _readings(cal, tau, side, v):
-    """What the servo reads for joint torques tau [N·m]."""
-    motor = tau + side * (cal.coulomb + cal.load_friction * np.abs(tau))
+    """What the servo reads for joint torques tau [N·m] (a sliding joint's
+    friction with its Stribeck term; a held one's, sides 0, none)."""
+    friction = np.where(np.abs(v) > REST_SPEED, cal.sliding_friction(v), cal.rest_term)
+    motor = tau + side * (friction + cal.load_friction * np.abs(tau))
     return (motor + cal.damping * v - cal.offset) / (cal.gain * cal.direction)
 
 
@@ -153,8 +155,8 @@ def test_a_static_calibration_finds_the_load_dependent_friction(pendulum):
 
 def test_unknown_families_and_unphysical_fits_are_refused(pendulum):
     runs = [_swing(pendulum, m, seed=k) for k, m in enumerate((0.0, 0.5))]
-    with pytest.raises(ValueError, match=r"friction.*coulomb, load"):
-        calibrate(pendulum, runs, moving=True, friction="stribeck")
+    with pytest.raises(ValueError, match=r"friction.*coulomb, stribeck, load"):
+        calibrate(pendulum, runs, moving=True, friction="directional")
     # friction that outgrows the torque it carries (L = 1.5) has no
     # physical calibration: refused, not returned
     rec = _swing(pendulum, 0.5, seed=5, cal=ServoCalibration())
@@ -242,5 +244,38 @@ def test_skyscale_calibrate_fits_the_load_dependent_friction_of_a_log(tmp_path, 
     mass = json.loads(capsys.readouterr().out)["mass_kg"]
     assert mass == pytest.approx(0.49, rel=0.05)
     with pytest.raises(SystemExit) as exit_info:  # argparse names the choices
-        main([*argv, "--friction", "stribeck", "-o", str(cal)])
+        main([*argv, "--friction", "directional", "-o", str(cal)])
     assert exit_info.value.code == 2
+
+
+def test_a_moving_calibration_finds_the_stribeck_friction(pendulum):
+    # the BAM authors' M2: friction higher as the joint slows, 0.03 N·m more
+    # at rest falling to 1/e at 0.5 rad/s; the swing's speeds span it
+    true = ServoCalibration(
+        gain=0.8,
+        offset=0.01,
+        direction=-1,
+        coulomb=0.02,
+        damping=0.01,
+        stribeck=0.03,
+        stribeck_speed=0.5,
+        stribeck_exponent=2.0,
+    )
+    runs = [
+        _swing(pendulum, m, seed=k, cal=true) for k, m in enumerate((0.0, 0.2, 0.5))
+    ]
+    result = calibrate(pendulum, runs, moving=True, friction="stribeck")
+    (cal,) = result.calibrations.values()
+    # the grid holds the true shape: found, and the terms to a few mN·m
+    assert (cal.stribeck_speed, cal.stribeck_exponent) == pytest.approx((0.5, 2.0))
+    assert cal.stribeck == pytest.approx(0.03, abs=0.004)
+    assert cal.coulomb == pytest.approx(0.02, abs=0.003)
+    # Coulomb alone leaves it in the residuals
+    plain = calibrate(pendulum, runs, moving=True)
+    assert plain.noise_std[0] > result.noise_std[0] * 1.05
+    # the estimators apply it: the online filter ends where the batch fit is
+    weighed = _swing(pendulum, 0.3, seed=20, cal=true)
+    batch = BatchEstimator(pendulum, result, com=(0, 0, 0)).fit(weighed)
+    assert abs(batch.mass - 0.3) <= 3 * batch.mass_std
+    online = OnlineEstimator(pendulum, result, com=(0, 0, 0)).run(weighed)
+    assert online[-1].mass == pytest.approx(batch.mass, rel=0.02)

@@ -933,15 +933,16 @@ def test_layouts_grow_with_the_joints():
     # for any nq, so a monitor reading t_last or valid needs no arm.
     for nq in (1, 2, 6):
         st = state_layout(nq)
-        assert st.size == 18 * nq + 36 and param_layout(nq).size == 10 * nq + 30
+        assert st.size == 18 * nq + 36 and param_layout(nq).size == 13 * nq + 30
         # params appended since the first landed layout (which ended with
         # prior_std, 7·nq + 23 entries): its indices stand
         par = param_layout(nq)
         # spans say (start, size) whatever the size (nq = 1: gain is an int)
         assert par.spans["gain"] == (0, nq)
         assert par.spans["known_com"] == (8 * nq + 27, 3)
-        assert par.spans["load_friction"] == (par.size - 2 * nq, nq)
-        assert par.spans["hold"] == (par.size - nq, nq)
+        assert par.spans["load_friction"] == (8 * nq + 30, nq)
+        assert par.spans["hold"] == (9 * nq + 30, nq)
+        assert par.spans["stribeck_exponent"] == (par.size - nq, nq)
         index = np.arange(par.size)
         assert np.ravel(index[par.gain]).tolist() == list(range(nq))
         assert index[par.prior_std].tolist() == list(range(7 * nq + 19, 7 * nq + 23))

@@ -270,6 +270,9 @@ def test_calibration_dict_round_trip():
         "coulomb": 0.0,
         "damping": 0.0,
         "load_friction": 0.0,
+        "stribeck": 0.0,
+        "stribeck_speed": 0.2,
+        "stribeck_exponent": 2.0,
     }
     assert ServoCalibration.from_dict(d) == cal
     assert ServoCalibration.from_dict({}) == ServoCalibration()

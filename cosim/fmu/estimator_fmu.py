@@ -61,6 +61,8 @@ _PARAM_UNITS = {
     "friction": "N.m",
     "coulomb": "N.m",
     "hold": "N.m",
+    "stribeck": "N.m",
+    "stribeck_speed": "rad/s",
     "noise_std": "N.m",
     "saturation": "N.m",
     "process_noise_mass": "kg/s0.5",

@@ -83,6 +83,12 @@ class ServoCalibration:
             equilibrium before the gears stick (a heavy-rotored MX-106:
             lifted into place it reads low). A sliding joint's friction is
             ``coulomb``, which opposes the motion: never negative.
+        stribeck: The Stribeck friction [N·m] (the BAM authors' M2): a
+            sliding joint's friction is ``coulomb + stribeck·exp(−(|v| /
+            stribeck_speed)^stribeck_exponent)``, higher as it slows.
+        stribeck_speed: Where that extra friction has fallen to 1/e [rad/s].
+        stribeck_exponent: How sharply it falls [-] (BAM's α; 2 is
+            Gaussian).
         gain_std: The calibration's gain error, relative [-]: on a recording
             it was not fitted on, the calibrated torque is off by a factor
             ``1 + δ`` with δ of this std, held over the recording
@@ -100,6 +106,9 @@ class ServoCalibration:
     load_friction: float = 0.0
     gain_std: float | None = None
     hold: float | None = None
+    stribeck: float = 0.0
+    stribeck_speed: float = 0.2
+    stribeck_exponent: float = 2.0
 
     def __post_init__(self) -> None:
         # Normalised to plain floats/ints so to_dict() is always JSON-ready.
@@ -129,6 +138,21 @@ class ServoCalibration:
             object.__setattr__(self, "gain_std", gain_std)
         if self.hold is not None:
             object.__setattr__(self, "hold", _real("hold", self.hold))
+        stribeck = _real("stribeck", self.stribeck, non_negative=True)
+        object.__setattr__(self, "stribeck", stribeck)
+        for name in ("stribeck_speed", "stribeck_exponent"):
+            object.__setattr__(
+                self, name, _real(name, getattr(self, name), positive=True)
+            )
+
+    def sliding_friction(self, velocity):
+        """A sliding joint's friction [N·m] at ``velocity`` [rad/s]: Coulomb,
+        plus the Stribeck term (0 unless fitted)."""
+        speed, scalar = _finite(velocity, "velocity")
+        extra = np.exp(
+            -((np.abs(speed) / self.stribeck_speed) ** self.stribeck_exponent)
+        )
+        return _out(self.coulomb + self.stribeck * extra, scalar)
 
     @property
     def rest_term(self) -> float:
@@ -147,8 +171,9 @@ class ServoCalibration:
     def load_torque(self, torque_reading, last_motion, velocity=0.0, sliding=False):
         """The joint's load torque [N·m].
 
-        :meth:`apply` less the direction term (``last_motion·coulomb`` where
-        the joint slides, ``last_motion·``:attr:`rest_term` at rest) and less
+        :meth:`apply` less the direction term (``last_motion·``
+        :meth:`sliding_friction` where the joint slides, ``last_motion·``
+        :attr:`rest_term` at rest) and less
         ``damping·velocity``; with ``load_friction`` L that is y, and the
         load torque τ solves ``y = τ + last_motion·L·|τ|``:
         ``τ = y / (1 + last_motion·L·sign(y))`` (L < 1 keeps sign(τ) =
@@ -167,7 +192,7 @@ class ServoCalibration:
         arr, scalar = _finite(torque_reading, "torque_reading")
         motion, _ = _finite(last_motion, "last_motion")
         speed, _ = _finite(velocity, "velocity")
-        term = np.where(sliding, self.coulomb, self.rest_term)
+        term = np.where(sliding, self.sliding_friction(speed), self.rest_term)
         torque = self.apply(arr) - motion * term - self.damping * speed
         if self.load_friction:
             torque = torque / (1.0 + motion * self.load_friction * np.sign(torque))
