@@ -10,9 +10,9 @@ would: ``calibrate(moving=True, friction=...)`` on the calibration logs
 ``BatchEstimator(com=(0, 0, 0))`` and ``OnlineEstimator(com=(0, 0, 0))`` on
 the others (``lift_and_drop``, ``sin_time_square``). Three ways:
 
-* every P gain calibrated together, for both friction families
-  (``coulomb``: BAM M1, ``load``: their M3, the friction growing with the
-  gears' torque);
+* every P gain calibrated together, for each friction family (BAM's
+  M1–M4: ``coulomb``, ``stribeck``, ``load``: the friction growing with
+  the gears' torque, ``stribeck-load``);
 * calibrated per P gain (the servo settings of the log weighed);
 * the online estimator against the batch fit on every log, with the change
   events it raised (the load is constant throughout).
@@ -34,7 +34,13 @@ from pathlib import Path
 import numpy as np
 
 from dynamics import ArmModel, Payload
-from estimator import BatchEstimator, OnlineEstimator, calibrate, read_log
+from estimator import (
+    FRICTION_FAMILIES,
+    BatchEstimator,
+    OnlineEstimator,
+    calibrate,
+    read_log,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = {
@@ -153,7 +159,7 @@ def main() -> None:
         ROOT / "tests" / "data" / "pendulum.urdf", "mount", "tip", armature=[ARMATURE]
     )
     runs = _runs(files)
-    for friction in ("coulomb", "load"):
+    for friction in FRICTION_FAMILIES:
         print(f"friction={friction!r}, every P gain calibrated together:")
         _weigh(arm, runs, friction, same_gain=False)
     print("friction='load', calibrated at the P gain of the log weighed:")
