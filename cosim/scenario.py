@@ -91,6 +91,13 @@ class BaseTilt:
         object.__setattr__(self, "pitch", number(self.pitch, "base.pitch"))
 
 
+#: When the weighing manoeuvre starts in its stage [s]: the simulated
+#: servos settle within 1 s of a grasp (the calibration's TRANSIENT).
+WEIGHING_START = 1.0
+#: Its length [s] (:func:`estimator.plan_weighing`'s default).
+WEIGHING_DURATION = 2.0
+
+
 @dataclass(frozen=True)
 class Stage:
     """One stage of a scenario.
@@ -102,6 +109,11 @@ class Stage:
         payload_mass: [kg], ≥ 0 (0: nothing in the gripper).
         payload_com: Payload centre of mass in the tool frame [m].
         base: ``None`` (hover), a :class:`BaseTilt` or a :class:`BaseOscillation`.
+        weighing: Run the active weighing manoeuvre
+            (:func:`estimator.plan_weighing` at the pose, with the servos'
+            limits) :data:`WEIGHING_START` into the stage, once the arm has
+            settled after the grasp, and return to the pose; the stage must
+            last :data:`WEIGHING_START` + the manoeuvre + 1 s at least.
     """
 
     name: str
@@ -110,6 +122,7 @@ class Stage:
     payload_mass: float = 0.0
     payload_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
     base: BaseTilt | BaseOscillation | None = None
+    weighing: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "duration", _positive("duration", self.duration))
@@ -120,6 +133,12 @@ class Stage:
         object.__setattr__(self, "payload_mass", mass)
         com = numbers(self.payload_com, "payload_com", 3)
         object.__setattr__(self, "payload_com", com)
+        if not isinstance(self.weighing, bool):
+            raise ScenarioError("weighing", self.weighing, "must be true or false")
+        least = WEIGHING_START + WEIGHING_DURATION + 1.0
+        if self.weighing and self.duration < least:
+            reason = f"must be ≥ {least} s for the weighing manoeuvre"
+            raise ScenarioError("duration", self.duration, reason)
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,11 @@ A scenario file looks like this:
         duration: 5
         pose_deg: [45, 45]
         base: {tilt: {roll: 0.0, pitch: 0.1}}   # rad
+      - name: weighed
+        duration: 6
+        pose_deg: [45, 45]
+        payload_mass: 0.138
+        weighing: true    # the active weighing manoeuvre, optional (false)
 
 A stage without ``base`` hovers; ``base`` holds exactly one of ``oscillation``
 (``direction``, ``amplitude`` [m], ``frequency`` [Hz] required; ``roll``,
@@ -64,7 +69,7 @@ def _spec(required: str, optional: str = "") -> dict[str, bool]:
 
 # field -> required (None: optional)
 _TOP = _spec("name stages", "rate settle start_pose_deg notes uav")
-_STAGE = _spec("name duration pose_deg", "payload_mass payload_com base")
+_STAGE = _spec("name duration pose_deg", "payload_mass payload_com base weighing")
 _BASE = _spec("", "oscillation tilt")
 _OSCILLATION = _spec("direction amplitude frequency", "roll pitch")
 _TILT = _spec("", "roll pitch")
@@ -142,6 +147,8 @@ def _plain(x: object) -> object:
         return {k: _plain(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_plain(v) for v in x]
+    if isinstance(x, bool):  # a Real too, but a flag
+        return x
     return float(x) if isinstance(x, Real) else x
 
 
@@ -158,7 +165,9 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         out["notes"] = scenario.notes
     out["stages"] = []
     for stage in scenario.stages:
-        item = {k: getattr(stage, k) for k in _STAGE if k != "base"}
+        item = {k: getattr(stage, k) for k in _STAGE if k not in ("base", "weighing")}
+        if stage.weighing:
+            item["weighing"] = True
         if stage.base is not None:
             base = asdict(stage.base)
             if isinstance(stage.base, BaseTilt):

@@ -8,6 +8,7 @@ the paper ran them. User scenarios come from :mod:`cosim.scenario_file`.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from types import MappingProxyType
 
 from .scenario import BaseOscillation, Scenario, Stage
@@ -18,19 +19,24 @@ def _pos(pose: tuple) -> str:
     return "POS(" + ", ".join(f"{a:g}" for a in pose) + ")"
 
 
-def _hover(label, pose, loads, stage_duration, rate, notes) -> Scenario:
+def _hover(label, pose, loads, stage_duration, rate, notes, weighing=False):
     # loads: (field named on error, mass [kg]); a stage is named by its mass
     with renamed(names={"duration": "stage_duration"}):
-        stages = [Stage("no load", stage_duration, pose)]
+        stages = [Stage("no load", stage_duration, pose, weighing=weighing)]
         for field, m in loads:
             with renamed(names={"payload_mass": field}):
-                stages.append(Stage(f"{m * 1000:g} g", stage_duration, pose, m))
+                stage = Stage(f"{m * 1000:g} g", stage_duration, pose, m)
+                stages.append(replace(stage, weighing=weighing))
         name = f"series {label} {_pos(pose)}"
         return Scenario(name, tuple(stages), rate=rate, notes=notes)
 
 
 def series_a(
-    pose=(0, 90), masses=(0.138, 0.273, 0.360), stage_duration=10.0, rate=50.0
+    pose=(0, 90),
+    masses=(0.138, 0.273, 0.360),
+    stage_duration=10.0,
+    rate=50.0,
+    weighing=False,
 ) -> Scenario:
     """The paper's series A: an empty gripper, then each object in turn, hover.
 
@@ -42,11 +48,13 @@ def series_a(
         masses: The objects' masses [kg], each finite and ≥ 0.
         stage_duration: Length of each stage [s].
         rate: Servo read rate [Hz].
+        weighing: Run the active weighing manoeuvre in every stage, after
+            each grasp once the arm has settled (``Stage.weighing``).
     """
     pose, masses = numbers(pose, "pose"), numbers(masses, "masses")
     notes = "Paper IV.A: empty, then loaded with objects of increasing weight."
     loads = [(f"masses[{i}]", m) for i, m in enumerate(masses)]
-    return _hover("A", pose, loads, stage_duration, rate, notes)
+    return _hover("A", pose, loads, stage_duration, rate, notes, weighing)
 
 
 def series_b(

@@ -11,14 +11,14 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from dynamics import ArmModel
+from dynamics import ArmModel, InvalidInput
 from dynamics.servo import LOAD_LIMIT
 from estimator import Recording
 
 from .exceptions import ScenarioError
 from .friction import friction_step
 from .plant import ArmPlant, BaseState, base_state, stage_attitude
-from .scenario import Scenario
+from .scenario import WEIGHING_DURATION, WEIGHING_START, Scenario, Stage
 from .servo_model import ServoController, ServoModel, paper_servos
 
 #: Simulation step [s]: the servos' control loop and the integrator.
@@ -75,6 +75,23 @@ class BaseProvider(Protocol):
     def base(self, t: float, stage: int) -> BaseState: ...
 
     def after_step(self, t: float, stage: int, q, v, vdot, base: BaseState) -> None: ...
+
+
+def _weighing_plan(arm: ArmModel, servos, stage: Stage):
+    """A stage's weighing manoeuvre (``Stage.weighing``), or None."""
+    if not stage.weighing:
+        return None
+    from estimator.weighing import plan_weighing
+
+    try:
+        return plan_weighing(
+            arm,
+            np.radians(stage.pose_deg),
+            duration=WEIGHING_DURATION,
+            servos=[s.spec.name for s in servos],
+        )
+    except InvalidInput as exc:
+        raise ScenarioError(f"{stage.name}: weighing", exc.value, exc.reason) from exc
 
 
 def _bus_recording(
@@ -275,6 +292,8 @@ class ArmSimulation:
             )
             for st in scenario.stages
         ]
+        # the weighing manoeuvres, planned at each such stage's pose
+        self.plans = [_weighing_plan(arm, servos, st) for st in scenario.stages]
         self.attitudes = [stage_attitude(st) for st in scenario.stages]
         # settling: the UAV hovers at the first stage's attitude
         self.settling = BaseState(self.attitudes[0])
@@ -344,7 +363,13 @@ class ArmSimulation:
         # the encoder, rounded as ServoSpec.rad_to_ticks does (without its
         # checks: this runs every step)
         ticks = np.rint(np.degrees(q) / self.deg_per_tick) + self.centre
-        duty = self.controller.duty(self.goals[k], ticks, step)
+        goal, plan = self.goals[k], self.plans[k]
+        if plan is not None and t > self.starts[k] + WEIGHING_START:
+            into = t - self.starts[k] - WEIGHING_START
+            if into < plan.duration:
+                angles = np.degrees(plan.goal(into))
+                goal = np.rint(angles / self.deg_per_tick) + self.centre
+        duty = self.controller.duty(goal, ticks, step)
         motor = self.controller.motor_torque(duty, v)
         mass, rhs = self.plant.dynamics(q, v, base)
         viscous = self.viscous * v

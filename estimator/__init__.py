@@ -24,6 +24,7 @@ from .online_tuning import OnlineTuning
 from .paper_estimator import PaperEstimator, PaperOutput, PaperRun
 from .payload_estimate import PARAMETERS, PayloadEstimate
 from .recording import Recording
+from .weighing import WeighingPlan, plan_weighing
 
 __all__ = [
     "FRICTION_FAMILIES",
@@ -44,8 +45,10 @@ __all__ = [
     "Recording",
     "RecordingFileError",
     "Undetermined",
+    "WeighingPlan",
     "calibrate",
     "cramer_rao_bound",
+    "plan_weighing",
     "read_bag",
     "read_log",
 ]
