@@ -10,7 +10,9 @@ fit with the demo's calibration, the centre of mass at the grasp point
 error ≤ ⅓ of the paper's and ≤ 1 % (≤ 2 % at 0.1 kg and below, 5 % at
 36.3 g); printed against the error held still. Then a 0.2 kg object 3 cm
 off the grasp point along the tool's x axis (in the arm's plane), whose
-centre of mass the fit should find within 5 mm.
+centre of mass the fit should find within 5 mm. ``--armature`` gives the
+estimators the servos' rotor inertia, as the plant has it (the demo's
+estimators do without: held still it changes nothing).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import argparse
 
 import numpy as np
 
-from cosim import Scenario, Stage, series_a, simulate
+from cosim import Scenario, Stage, paper_servos, series_a, simulate
 from cosim.evaluation import fit_calibration, settled
 from dynamics import ArmModel
 from estimator import BatchEstimator, PaperEstimator
@@ -44,9 +46,15 @@ def _paper(scenario, rec, run, k) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,10,20")
+    parser.add_argument(
+        "--armature",
+        action="store_true",
+        help="give the estimators the servos' rotor inertia (the plant's)",
+    )
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    arm = ArmModel.from_urdf()
+    rotor = [s.rotor_inertia for s in paper_servos()] if args.armature else None
+    arm = ArmModel.from_urdf(armature=rotor)
     calibration = fit_calibration(arm)
     met = total = 0
     for seed in seeds:
