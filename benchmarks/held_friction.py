@@ -33,7 +33,7 @@ Then the staircase (:func:`staircase`): single grasps of payloads from 100
 to 380 g in 5 g steps at POS(0, 90), each a run of its own, grouped where
 both servos end at the same encoder ticks with the same readings bit for
 bit. Loads within a group are the same to every estimator that sees the
-arm held still. This is the measurement behind the README's "what limits
+arm held still. This is the measurement behind docs/paper_experiments.md's "what limits
 the accuracy" and issue 4's closing notes.
 """
 

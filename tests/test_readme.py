@@ -1,4 +1,5 @@
-"""The README's examples run and print what the README says they print."""
+"""The README's and docs/usage.md's examples run and print what they say; the
+demo rows docs/paper_experiments.md quotes are what `skyscale demo` prints."""
 
 from __future__ import annotations
 
@@ -8,12 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+#: The pages whose examples run, each in a namespace of its own.
+PAGES = (README, ROOT / "docs" / "usage.md")
+#: Where the demo's rows are quoted.
+EXPERIMENTS = ROOT / "docs" / "paper_experiments.md"
 
 
-def _examples() -> list[tuple[str, str | None]]:
+def _examples(page: Path) -> list[tuple[str, str | None]]:
     """(statement, printed value or None) for each line of the python blocks."""
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    blocks = re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
     pairs = []
     for block in blocks:
         lines = block.splitlines()
@@ -30,9 +36,10 @@ def _examples() -> list[tuple[str, str | None]]:
     return pairs
 
 
-def test_readme_examples_print_what_they_say():
-    examples = _examples()
-    assert sum(shown is not None for _, shown in examples) >= 7
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_readme_examples_print_what_they_say(page):
+    examples = _examples(page)
+    assert sum(shown is not None for _, shown in examples) >= 3
     namespace: dict = {}
     with np.printoptions():  # the README sets its own print options
         for code, shown in examples:
@@ -43,8 +50,8 @@ def test_readme_examples_print_what_they_say():
 
 
 def _demo_rows() -> list[str]:
-    """The stage rows the README quotes from ``skyscale demo``."""
-    text = README.read_text()
+    """The stage rows the docs quote from ``skyscale demo``."""
+    text = EXPERIMENTS.read_text()
     block = text[text.index("`skyscale demo` fits") :]
     block = re.search(r"```\n(.*?)```", block, flags=re.S).group(1)
     return [line for line in block.splitlines() if "|" in line and "truth" not in line]
