@@ -22,6 +22,7 @@ from .moving_calibration import (
     _LOAD_REASON,
     FRICTION_FAMILIES,
     STRIBECK_GRID,
+    _held_std,
     calibrate_moving,
 )
 from .payload_model import half_change, point_mass_parameters, regression_data
@@ -119,6 +120,21 @@ def _payload_series(recording: Recording, payload) -> tuple[np.ndarray, np.ndarr
     if (mass < 0).any() or not np.isfinite(mass).all():
         raise ValueError(f"payload masses must be finite and ≥ 0, got {mass}")
     return mass, com
+
+
+def _gain_error(model: np.ndarray, error: np.ndarray):
+    """A held-out pose's error as a gain error and a bias, ``e ≈ δ·τ + b``
+    (over its segments' model torques τ): (δ² less its noise scatter², the
+    scatter²), as :func:`estimator.moving_calibration._held_std` takes
+    them; None where the pose's loads do not spread τ."""
+    design = np.column_stack([model, np.ones_like(model)])
+    if np.ptp(model) <= 0 or not np.isfinite(error).all():
+        return None
+    coef, *_ = np.linalg.lstsq(design, error, rcond=None)
+    dof = max(len(error) - 2, 1)
+    scatter = np.sum((error - design @ coef) ** 2) / dof
+    scatter *= np.linalg.pinv(design.T @ design)[0, 0]
+    return coef[0] ** 2 - scatter, scatter
 
 
 #: Sliding samples a joint needs for its sliding friction to be fitted.
@@ -459,6 +475,7 @@ def calibrate(
     seg_pose = pose_groups(segment_rows(pose, labels))
     groups = np.unique(seg_pose)
     cv_rms = np.full(arm.nq, np.nan)
+    gain_errors: list[list] = [[] for _ in range(arm.nq)]
     if groups.size >= 2:
         errors = np.zeros_like(seg_model)
         for g in groups:
@@ -477,19 +494,26 @@ def calibrate(
                     continue
                 held_out = cal.load_torque(seg_reading[test, j], seg_motion[test, j])
                 errors[test, j] = seg_model[test, j] - held_out
+                if test.sum() >= 3:  # loads enough at the pose to see a gain
+                    gain_errors[j].append(
+                        _gain_error(seg_model[test, j], errors[test, j])
+                    )
         cv_rms = np.sqrt(np.nanmean(errors**2, axis=0))
     # each calibration carries the noise it measured and its own error,
     # through its file too: what the cross-validated error exceeds the
     # in-sample one by (the friction held per pose, in both, is the noise
     # model's already; the excess is the fitted gain's and offset's error)
     own = np.sqrt(np.maximum(cv_rms**2 - residual_rms**2, 0.0))
+    # and the gain error a pose it was not fitted on shows (held per
+    # recording: the batch fit's σ takes it, the more the heavier the load)
     fitted = [
         replace(
             cal,
             noise_std=float(s) if s > 0 else None,
             bias_std=float(b) if np.isfinite(b) else None,
+            gain_std=_held_std([e for e in g if e is not None]),
         )
-        for cal, s, b in zip(fitted, noise_std, own, strict=True)
+        for cal, s, b, g in zip(fitted, noise_std, own, gain_errors, strict=True)
     ]
     fitted = [
         _sliding_friction(cal, j, slides, load, stribeck)

@@ -145,3 +145,21 @@ def test_a_heavy_rotored_current_servo_bench(pendulum):
         errors.append(abs(fit.mass - mass) / mass)
         assert abs(fit.mass - mass) <= 3 * fit.mass_std  # honest σ
     assert np.mean(errors) <= 0.08  # issue 12's bench target
+
+
+def test_a_gain_that_differs_between_poses_is_the_calibrations_gain_error(pendulum):
+    # held out one pose at a time, the others' gain misses this pose's by
+    # what the gain varies: a servo whose gain is 10 % higher at two of
+    # four poses leaves a gain error of that order, one gain none
+    same = ServoCalibration(gain=1.2, offset=0.01, direction=-1, hold=0.02)
+    (fit,) = calibrate(
+        pendulum, _hold_runs(pendulum, same, seed=3)
+    ).calibrations.values()
+    assert fit.gain_std < 0.01
+    runs = []
+    for seed, poses in ((4, (-0.8, -0.3)), (5, (0.4, 0.9))):
+        gain = 1.2 if seed == 4 else 1.32
+        servo = ServoCalibration(gain=gain, offset=0.01, direction=-1, hold=0.02)
+        runs += _hold_runs(pendulum, servo, seed=seed, poses=poses)
+    (fit,) = calibrate(pendulum, runs).calibrations.values()
+    assert 0.02 < fit.gain_std < 0.2
