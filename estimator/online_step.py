@@ -240,7 +240,10 @@ def build_step_function(arm) -> ca.Function:
     # -- valid (hysteresis) and settled (latched since the last change)
     var_m = cov[0, 0]
     m_known = var_m < par[lay_p.identifiable_ratio] * p0[0, 0]
-    good = accepted * m_known * (var_m < par[lay_p.valid_std] ** 2)
+    # a mass below zero by more than 3σ is no mass: a calibration off (an
+    # uncalibrated servo read 0.2 kg below nothing), never a valid estimate
+    plausible = x[0] > -3.0 * ca.sqrt(ca.fmax(var_m, 0.0))
+    good = accepted * m_known * (var_m < par[lay_p.valid_std] ** 2) * plausible
     good_run = (state[st.good_run] * (1 - change) + 1) * good
     bad_run = (state[st.bad_run] * (1 - change) + 1) * (1 - good)
     was_valid = state[st.valid] * (1 - change)

@@ -189,7 +189,10 @@ def test_a_nan_input_is_a_warning_naming_it_and_keeps_the_estimate(
     fmu_path, grasp_and_release
 ):
     rec = grasp_and_release
-    fmu = FmuSlave(fmu_path, start_values=SIGMA)
+    # the servos' sense (Present Load reports the load against the motor):
+    # read the other way, the mass comes out below zero, never valid
+    sense = {"direction[1]": -1.0, "direction[2]": -1.0}
+    fmu = FmuSlave(fmu_path, start_values={**SIGMA, **sense})
     for k in range(len(rec)):  # until the estimate has been valid a while
         fmu.set(_inputs(rec, k, 2))
         assert fmu.step(rec.t[k], 0.02) == 0

@@ -99,3 +99,25 @@ def test_skyscale_fit_segments(pendulum, tmp_path, capsys):
     assert main([*argv, "--noise-std", str(NOISE), "--segments", "--json"]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [round(r["mass_kg"], 2) for r in rows] == [0.2, 0.35]
+
+
+def test_a_mass_below_zero_is_never_valid():
+    # readings 0.2 kg's torque short of the arm's own (a calibration off):
+    # the filter's mass goes to −0.2 kg with a std of grams, and must not
+    # call that valid; 0.2 kg more, the same readings are a valid 0 kg
+    from estimator import OnlineEstimator
+
+    arm = ArmModel.from_urdf()
+    poses = np.radians([(45, 45), (30, 60), (60, 10)])
+    q = np.repeat(poses, 100, axis=0)
+    rng = np.random.default_rng(1)
+    light = [
+        arm.joint_torques(x)
+        - (arm.joint_torques(x, payload=Payload(0.2)) - arm.joint_torques(x))
+        for x in q
+    ]
+    tau = np.array(light) + 0.002 * rng.standard_normal((len(q), 2))
+    est = OnlineEstimator(arm, noise_std=0.002, com=(0, 0, 0))
+    states = [est.update(k * 0.02, q[k], tau[k]) for k in range(len(q))]
+    assert states[-1].mass == pytest.approx(-0.2, abs=0.01)
+    assert not any(e.valid for e in states)
