@@ -36,6 +36,12 @@ from estimator import (
 from .exceptions import CosimError
 from .output_files import check_output
 
+#: Said where a command needs the simulator and Drake is not installed.
+DRAKE_MISSING = (
+    "this command simulates in Drake, which is not installed: "
+    "python -m pip install 'skyscale[sim]' (in a clone: '.[sim]')"
+)
+
 #: The paper's experiment poses, POS(joint 1 [°], joint 2 [°]).
 PAPER_POSES = ((0.0, 90.0), (45.0, 45.0), (90.0, 0.0))
 
@@ -793,6 +799,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"skyscale: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:  # the laboratory's Drake is an extra
+        if args.debug or not (exc.name or "").startswith("pydrake"):
+            raise
+        print(f"skyscale {args.command}: {DRAKE_MISSING}", file=sys.stderr)
         return 2
 
 
