@@ -432,6 +432,14 @@ def _cmd_export_uav_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Samples from which ``skyscale online`` says its progress.
+LONG_LOG = 100_000
+
+
+def _say_progress(done: int, total: int) -> None:
+    print(f"  {done}/{total} samples ({100 * done // total} %)", file=sys.stderr)
+
+
 def _cmd_online(args: argparse.Namespace) -> int:
     from estimator import OnlineEstimator
 
@@ -444,7 +452,9 @@ def _cmd_online(args: argparse.Namespace) -> int:
     recording = _recording(args.recording, args)
     options = {} if args.noise_std is None else {"noise_std": args.noise_std}
     estimator = OnlineEstimator(arm, calibration, com=args.com, **options)
-    estimates = estimator.run(recording)
+    # a long log (~40 µs a sample: 100,000 is 4 s) says how far it is
+    long = len(recording) >= LONG_LOG
+    estimates = estimator.run(recording, progress=_say_progress if long else None)
     events = [(t, e.events) for t, e in zip(recording.t, estimates, strict=True)]
     changes = [(t, ev) for t, ev in events if "change" in ev]
     last = estimates[-1]
@@ -498,6 +508,28 @@ def _plot_online(recording, estimates, path) -> None:
     plt.close(fig)
 
 
+def _simulate_with_progress(scenario, seed: int):
+    """:func:`cosim.simulate` stage by stage, saying each stage as it
+    starts (on stderr: the recording's lines stay on stdout)."""
+    import time
+
+    from .simulation import ArmSimulation
+
+    run, started, shown = ArmSimulation(scenario, seed=seed), time.perf_counter(), -1
+    n = len(scenario.stages)
+    while not run.done:
+        if run.t >= 0 and run.stage != shown:
+            shown = run.stage
+            stage = scenario.stages[shown]
+            print(
+                f"  [{shown + 1}/{n}] {stage.name!r} from {run.t:.1f} s "
+                f"({time.perf_counter() - started:.1f} s in)",
+                file=sys.stderr,
+            )
+        run.advance(run.scenario_base())
+    return run.recording()
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from .scenario_file import load_scenario
     from .simulation import simulate
@@ -506,7 +538,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     where = "with its UAV FMU" if scenario.uav is not None else "on its base motion"
     print(f"simulating {scenario.name!r} ({scenario.duration:g} s, {where})")
-    recording = simulate(scenario, seed=args.seed)
+    recording = (
+        simulate(scenario, seed=args.seed)
+        if scenario.uav is not None
+        else _simulate_with_progress(scenario, args.seed)
+    )
     recording.save(out)
     print(f"wrote {out}: {len(recording)} reads of {recording.nq} joints")
     return 0

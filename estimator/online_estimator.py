@@ -213,16 +213,26 @@ class OnlineEstimator:
             return self._reject(EVENT_MALFORMED)
         return self._step(t, q, tau, v, a, vec)
 
-    def run(self, recording) -> list[PayloadEstimate]:
+    def run(self, recording, progress=None) -> list[PayloadEstimate]:
         """:meth:`update` over every sample of a :class:`Recording`, in order.
 
         Samples the recording marks ``saturated`` are flagged "saturated".
+        ``progress(done, total)``, if given, is called every tenth of the
+        samples (a long log's command line says how far it is).
         """
         check_arm(recording, self.arm)
         if recording.nq != self._nq:
             raise BadShape("recording.q", recording.q.shape, f"(N, {self._nq})")
         bases = recording.base_vectors()
-        return [self._sample(recording, k, bases[k]) for k in range(len(recording))]
+        n = len(recording)
+        if progress is None:
+            return [self._sample(recording, k, bases[k]) for k in range(n)]
+        out, every = [], max(n // 10, 1)
+        for k in range(n):
+            out.append(self._sample(recording, k, bases[k]))
+            if (k + 1) % every == 0 or k + 1 == n:
+                progress(k + 1, n)
+        return out
 
     def update_from(self, recording, k: int) -> PayloadEstimate:
         """:meth:`update` with sample ``k`` of a :class:`Recording` (as

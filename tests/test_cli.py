@@ -195,3 +195,20 @@ def test_skyscale_online_runs_the_estimator_over_a_recording(tmp_path, capsys):
     assert figure.read_bytes()[:4] == b"\x89PNG"
     # the recording is never overwritten by an output
     assert main([*argv, "--csv", str(tmp_path / "run.npz")]) == 2
+
+
+def test_skyscale_simulate_says_each_stage_and_records_as_simulate(tmp_path, capsys):
+    from cosim import Scenario, Stage, save_scenario, simulate
+
+    scenario = Scenario(
+        "two holds", (Stage("empty", 1.0, (45, 45)), Stage("held", 1.0, (45, 45), 0.1))
+    )
+    save_scenario(scenario, tmp_path / "s.yaml")
+    out = tmp_path / "r.npz"
+    argv = ["simulate", str(tmp_path / "s.yaml"), "-o", str(out), "--seed", "4"]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "[1/2] 'empty' from 0.0 s" in err and "[2/2] 'held' from 1.0 s" in err
+    saved, direct = Recording.load(out), simulate(scenario, seed=4)
+    np.testing.assert_array_equal(saved.tau, direct.tau)
+    np.testing.assert_array_equal(saved.q, direct.q)

@@ -1050,3 +1050,13 @@ def test_valid_does_not_flicker_on_a_constant_payload_under_a_shaking_uav():
     assert valid[-1]
     assert np.count_nonzero(np.diff(valid.astype(int))) <= 1  # up once, no flicker
     assert not any("change" in e.events for e in estimates)
+
+
+def test_run_says_its_progress_every_tenth(paper_arm):
+    t = np.arange(25) * DT
+    q = np.tile(np.radians([45.0, 45.0]), (25, 1))
+    rec = Recording(t=t, q=q, tau=np.zeros((25, 2)))
+    calls = []
+    estimates = OnlineEstimator(paper_arm).run(rec, progress=lambda *a: calls.append(a))
+    assert len(estimates) == 25
+    assert calls == [(2 * k, 25) for k in range(1, 13)] + [(25, 25)]
