@@ -20,8 +20,8 @@ import numpy as np
 from timing import BASE, c_array, c_call_us, median_us, print_table
 
 from dynamics import ArmModel, Payload
-from estimator.online_estimator import OnlineEstimator
-from estimator.online_layout import input_layout
+from estimator.online.estimator import OnlineEstimator
+from estimator.online.layout import input_layout
 
 
 def _c_step_us(est: OnlineEstimator, sample, batches: int, calls: int) -> float | None:

@@ -5,7 +5,7 @@
 """
 
 from .bag_reader import read_bag
-from .batch_estimator import BatchEstimator
+from .batch import BatchEstimator
 from .calibration import CalibrationResult, calibrate
 from .cramer_rao import cramer_rao_bound
 from .exceptions import (
@@ -19,8 +19,7 @@ from .exceptions import (
 )
 from .log_reader import read_log
 from .moving_calibration import FRICTION_FAMILIES
-from .online_estimator import OnlineEstimator
-from .online_tuning import OnlineTuning
+from .online import OnlineEstimator, OnlineTuning
 from .paper_estimator import PaperEstimator, PaperOutput, PaperRun
 from .payload_estimate import PARAMETERS, PayloadEstimate
 from .recording import Recording

@@ -23,7 +23,7 @@ import numpy as np
 
 from dynamics import ArmModel
 
-from .online_estimator import OnlineEstimator
+from .online import OnlineEstimator
 from .payload_estimate import PayloadEstimate
 from .recording import Recording
 from .servo_bus import BusSample, ServoBus

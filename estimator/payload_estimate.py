@@ -45,7 +45,7 @@ class PayloadEstimate:
         n_samples: Samples used.
         n_rejected: Samples rejected (gated, flagged or dropped).
         events: Event names of the sample (online: ``"grasp"``, ``"release"``,
-            ``"gated"``, ``"nonfinite"``, …; see :mod:`estimator.online_layout`).
+            ``"gated"``, ``"nonfinite"``, …; see :mod:`estimator.online.layout`).
         t: Time of the estimate [s] (online), NaN for a batch fit.
     """
 

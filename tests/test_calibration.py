@@ -173,7 +173,7 @@ def test_the_calibration_carries_its_noise_to_both_estimators(tmp_path):
     cal = load_calibration(path)
     assert cal["joint1"].noise_std == 0.003
     online = OnlineEstimator(arm, cal, com=(0, 0, 0))
-    from estimator.online_layout import param_layout
+    from estimator.online.layout import param_layout
 
     # the step's parameters hold the σ per joint
     assert online._params[param_layout(1).noise_std] == pytest.approx(0.003)

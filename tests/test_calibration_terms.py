@@ -1,5 +1,5 @@
 """What the static calibration fits besides gain and offset, and what the
-batch fit makes of a moving sample (estimator.calibration, batch_estimator).
+batch fit makes of a moving sample (estimator.calibration, batch/estimator.py).
 
 * the rest term of either sign (``ServoCalibration.hold``): a servo whose
   rotor coasts past its equilibrium reads low after a lift;

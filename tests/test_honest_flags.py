@@ -1,4 +1,4 @@
-"""valid means the residuals agree with the noise model (estimator.batch_estimator).
+"""valid means the residuals agree with the noise model (estimator.batch.estimator).
 
 A fit whose residuals are several of χ²'s own standard deviations off its
 noise model (a load change inside the recording, a noise four times what
@@ -14,7 +14,7 @@ import pytest
 
 from dynamics import ArmModel, Payload
 from estimator import BatchEstimator, Recording
-from estimator.batch_estimator import CHI2_SIGMAS
+from estimator.batch.estimator import CHI2_SIGMAS
 
 URDF = Path(__file__).parent / "data" / "pendulum.urdf"
 NOISE = 0.002  # [N·m]

@@ -202,7 +202,7 @@ def test_online_follows_an_arm_moving_inside_one_friction_draw(paper_arm, hz):
     assert abs(run[-1].mass - PAYLOAD.mass) <= 2 * run[-1].mass_std
     # one draw all along: every accepted sample is in it (a change or a
     # re-draw would restart the count)
-    from estimator.online_layout import state_layout
+    from estimator.online.layout import state_layout
 
     st = state_layout(paper_arm.nq)
     state = estimator.state
@@ -263,7 +263,7 @@ def test_online_rest_means_restart_as_documented(paper_arm):
     # the held kinematics against their definition, over a random walk of
     # flicker, steps past motion_threshold, jumps past the re-draw, and
     # speeds under and over rest_speed; a flagged sample changes nothing
-    from estimator.online_layout import param_layout, state_layout
+    from estimator.online.layout import param_layout, state_layout
 
     rng = np.random.default_rng(11)
     n, nq = 400, paper_arm.nq
@@ -333,7 +333,7 @@ def test_a_joint_that_moves_re_seats_its_gears(paper_arm):
     # where the segment began a new friction segment starts, as the online
     # filter re-draws there; a tick's flicker (5 mrad) stays one segment
     from estimator.motion import MOTION_THRESHOLD
-    from estimator.online_tuning import OnlineTuning
+    from estimator.online.tuning import OnlineTuning
     from estimator.segments import friction_segments
 
     rec = static_recording(paper_arm, [(45, 45)], PAYLOAD, samples_per_pose=8)

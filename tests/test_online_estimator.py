@@ -19,8 +19,8 @@ from estimator_data import motion_signs
 
 from dynamics import ArmModel, BaseMotion, InvalidInput, Payload, ServoCalibration
 from estimator import OnlineEstimator, Recording
-from estimator.online_estimator import _evaluator
-from estimator.online_layout import (
+from estimator.online.estimator import _evaluator
+from estimator.online.layout import (
     EVENT_NONFINITE,
     EVENT_QUATERNION,
     OUTPUT,
@@ -30,7 +30,7 @@ from estimator.online_layout import (
     param_layout,
     state_layout,
 )
-from estimator.online_tuning import chi2_quantile
+from estimator.online.tuning import chi2_quantile
 
 RATE = 50.0  # [Hz], the paper's loop
 DT = 1.0 / RATE

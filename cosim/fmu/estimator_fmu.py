@@ -15,7 +15,7 @@ Variables (``i`` over the joints, 1-based; value reference = order below):
   ``base_omega[1..3]`` [rad/s], ``base_domega[1..3]`` [rad/s²] (mount
   frame), ``base_acc[1..3]`` [m/s², world, gravity excluded];
 * parameters: every entry of the step's ``params`` vector
-  (:data:`estimator.online_layout.PARAM_BLOCKS`, named as there, ``[i]``
+  (:data:`estimator.online.layout.PARAM_BLOCKS`, named as there, ``[i]``
   per joint), fixed before initialisation;
 * outputs: ``mass``, ``mass_std`` [kg], ``com[1..3]``, ``com_std[1..3]`` [m,
   tool frame], ``valid``, ``settled``, ``identifiable[1..4]``,
@@ -36,7 +36,7 @@ import numpy as np
 from dynamics import ArmModel
 from dynamics.base_motion import BASE_SIZE
 from estimator import OnlineEstimator
-from estimator.online_layout import (
+from estimator.online.layout import (
     EVENT_NAMES,
     OUTPUT,
     PARAM_BLOCKS,

@@ -11,10 +11,9 @@ import numpy as np
 from dynamics import ArmModel, InvalidInput
 from dynamics.servo import ServoCalibration
 
-from .batch_noise import Noise, held_variance, variance_floor, white_variance
-from .exceptions import BadShape, NotEnoughData
-from .payload_estimate import PayloadEstimate
-from .payload_model import (
+from ..exceptions import BadShape, NotEnoughData
+from ..payload_estimate import PayloadEstimate
+from ..payload_model import (
     calibration_list,
     half_change,
     hold_static_poses,
@@ -24,9 +23,8 @@ from .payload_model import (
     point_mass_parameters,
     regression_data,
 )
-from .point_mass_solver import point_mass_solver, solve_point_mass
-from .recording import Recording, check_arm
-from .segments import (
+from ..recording import Recording, check_arm
+from ..segments import (
     friction_segments,
     gls_chi2,
     gls_normal_equations,
@@ -34,6 +32,8 @@ from .segments import (
     segment_means,
     within_variance,
 )
+from .noise import Noise, held_variance, variance_floor, white_variance
+from .solver import point_mass_solver, solve_point_mass
 
 #: How many of its own standard deviations (√(2/dof)) χ²/dof may exceed 1
 #: for ``valid``.
@@ -370,7 +370,7 @@ class BatchEstimator:
             ``(t_start, t_stop, estimate)`` per stretch [s], in order (a
             stretch too short to fit is left out).
         """
-        from .online_estimator import OnlineEstimator
+        from ..online import OnlineEstimator
 
         check_arm(recording, self.arm)
         options = dict(online)

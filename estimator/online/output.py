@@ -1,6 +1,6 @@
 """The online step's output vector, from its next state (``OUTPUT_BLOCKS``).
 
-Part of ``skyscale_online_step`` (:mod:`estimator.online_step`): θ = (m, c)
+Part of ``skyscale_online_step`` (:mod:`estimator.online.step`): θ = (m, c)
 from π4 = (m, m·c) with its first-order covariance, NaN where a component is
 not determined, and the counters, flags and per-sample diagnostics.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .online_layout import OUTPUT
+from .layout import OUTPUT
 
 
 def output_vector(state, par, lay_p, st, per_sample, events) -> ca.SX:

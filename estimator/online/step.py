@@ -24,7 +24,7 @@ from dynamics.base_motion import (
     QUATERNION_NORM_TOLERANCE,
 )
 
-from .online_layout import (
+from .layout import (
     EVENT_CHANGE,
     EVENT_GATED,
     EVENT_GRASP,
@@ -37,7 +37,7 @@ from .online_layout import (
     param_layout,
     state_layout,
 )
-from .online_output import output_vector
+from .output import output_vector
 
 STEP_NAME = "skyscale_online_step"
 

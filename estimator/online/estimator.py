@@ -1,7 +1,7 @@
 """Payload mass and centre of mass, sample by sample: :class:`OnlineEstimator`.
 
 A thin Python wrapper around ``skyscale_online_step``
-(:mod:`estimator.online_step`): it packs the parameters once, keeps the state
+(:mod:`estimator.online.step`): it packs the parameters once, keeps the state
 in a numpy buffer bound to a CasADi ``FunctionBuffer`` (argument conversion to
 ``DM`` costs more than the whole step: ``benchmarks/bench_online.py``), and
 turns each output vector into a :class:`PayloadEstimate`. All arithmetic is
@@ -17,8 +17,10 @@ import numpy as np
 
 from dynamics import BaseMotion
 
-from .exceptions import BadShape
-from .online_layout import (
+from ..exceptions import BadShape
+from ..payload_estimate import PayloadEstimate
+from ..recording import HOVER_VECTOR, check_arm
+from .layout import (
     EVENT_MALFORMED,
     EVENT_SATURATED,
     OUTPUT,
@@ -27,10 +29,8 @@ from .online_layout import (
     input_layout,
     state_layout,
 )
-from .online_step import build_step_function
-from .online_tuning import OnlineTuning, step_parameters
-from .payload_estimate import PayloadEstimate
-from .recording import HOVER_VECTOR, check_arm
+from .step import build_step_function
+from .tuning import OnlineTuning, step_parameters
 
 #: Where the mass, centre of mass and their stds sit in the step's output.
 _HELD = (*range(OUTPUT.theta.start, OUTPUT.theta.stop),) + (
@@ -79,7 +79,7 @@ class OnlineEstimator:
             and none where the UAV shakes, see ``shaking_acceleration``).
             Its ``friction`` [N·m] is the residual band of a bias that stays
             put while the arm holds still: the filter considers it (see
-            :mod:`estimator.online_step`), so the reported std includes what
+            :mod:`estimator.online.step`), so the reported std includes what
             it can do to the estimate and stops shrinking at one pose;
             moving by more than ``friction_decorrelation``, or a shaking UAV,
             re-draws it. Its ``damping`` [N·m·s/rad] is the motor's

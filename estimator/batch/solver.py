@@ -13,7 +13,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .payload_model import parameter_jacobian, point_mass_parameters
+from ..payload_model import parameter_jacobian, point_mass_parameters
 
 _IPOPT = {
     "ipopt.print_level": 0,

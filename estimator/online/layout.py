@@ -1,6 +1,6 @@
 """Flat vectors of ``skyscale_online_step``: layouts, event bits, χ² gate.
 
-The online step function (:mod:`estimator.online_step`) takes and returns
+The online step function (:mod:`estimator.online.step`) takes and returns
 flat vectors so that it can become an FMU. Their layouts are tables below:
 each block has a name, a size (``"nq"``: one entry per joint, in the arm's
 joint order; ``"4·nq"``: four per joint) and a meaning with its unit.

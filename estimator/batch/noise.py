@@ -1,6 +1,6 @@
 """The batch fit's noise model: white noise per joint, friction held per segment.
 
-:class:`~estimator.batch_estimator.BatchEstimator` weighs its residuals by
+:class:`~estimator.batch.estimator.BatchEstimator` weighs its residuals by
 white noise of variance ``white_j`` per joint (given, or learned from the
 residuals' scatter within segments: :func:`white_variance`) plus a friction
 bias held over each friction segment (:func:`held_variance`), the model of
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .segments import segment_rows, within_variance
+from ..segments import segment_rows, within_variance
 
 
 def held_variance(calibrations, unknown, labels, sliding=None) -> np.ndarray:

@@ -3,7 +3,7 @@
 :class:`OnlineTuning` holds the estimator's knobs with the reasons for their
 defaults; :func:`step_parameters` packs calibration, noise, saturation and
 tuning into the ``params`` vector of ``skyscale_online_step`` (layout
-``PARAM_BLOCKS`` in :mod:`estimator.online_layout`), the same vector an FMU
+``PARAM_BLOCKS`` in :mod:`estimator.online.layout`), the same vector an FMU
 of the step function takes.
 """
 
@@ -16,10 +16,10 @@ import numpy as np
 
 from dynamics.exceptions import InvalidInput
 
-from .motion import MOTION_THRESHOLD
-from .online_layout import param_layout
-from .payload_model import calibration_list
-from .segments import REST_SPEED, SHAKING
+from ..motion import MOTION_THRESHOLD
+from ..payload_model import calibration_list
+from ..segments import REST_SPEED, SHAKING
+from .layout import param_layout
 
 #: A calibration's Stribeck fields, packed as they are.
 _STRIBECK = ("stribeck", "stribeck_speed", "stribeck_exponent")
@@ -71,14 +71,14 @@ class OnlineTuning:
         motion_threshold: How far [rad] a joint must move from where its
             last motion direction was set to count as a new motion, setting
             d = sign(q − q_last) (the direction term d·coulomb, see
-            :mod:`estimator.online_step`). Default
+            :mod:`estimator.online.step`). Default
             :data:`~estimator.motion.MOTION_THRESHOLD` (why that travel: its
             docs). Motion accumulates (a Schmitt trigger), so a slow creep is
             seen once it has gone that far.
         rest_speed: A joint turning faster than this [rad/s] is moving: its
             kinematics enter per sample, not held at their mean since it last
             moved, and its friction opposes its velocity
-            (:mod:`estimator.online_step`). Default: the batch fit's and the
+            (:mod:`estimator.online.step`). Default: the batch fit's and the
             calibration's fixed :data:`~estimator.segments.REST_SPEED` (why
             it is 0.1 rad/s is said there); a move slower than it is seen
             once it travels past ``motion_threshold``, which restarts the
