@@ -23,8 +23,9 @@ import numpy as np
 
 from cosim import Scenario, Stage, paper_servos, series_a, simulate
 from cosim.evaluation import fit_calibration, settled
+from cosim.scenario import WEIGHING_DURATION, WEIGHING_START
 from dynamics import ArmModel
-from estimator import BatchEstimator, PaperEstimator
+from estimator import BatchEstimator, OnlineEstimator, PaperEstimator
 
 POSES = ((0, 90), (45, 45), (90, 0))
 SKIP = 1.0  # [s] into each stage, as the evaluation
@@ -35,6 +36,17 @@ def _limit(mass: float) -> float:
     if mass <= 0.0:
         return 0.005  # no load: 5 g, the paper's smallest step
     return mass * (0.05 if mass < 0.05 else 0.02 if mass <= 0.1 else 0.01)
+
+
+def _settling(t, mass, truth, start, stop) -> float:
+    """Seconds after ``start`` from which the online mass stays within 5 %
+    of the truth (5 g at least) until ``stop`` [s] (inf: never)."""
+    inside = (t >= start) & (t < stop)
+    bad = inside & ~(np.abs(mass - truth) <= max(0.05 * truth, 0.005))
+    if not bad.any():
+        return 0.0
+    last = t[bad].max()
+    return float(last - start) if last < t[inside].max() else np.inf
 
 
 def _paper(scenario, rec, run, k) -> float:
@@ -57,6 +69,7 @@ def main() -> None:
     arm = ArmModel.from_urdf(armature=rotor)
     calibration = fit_calibration(arm)
     met = total = 0
+    settles = []
     for seed in seeds:
         for pose in POSES:
             held = series_a(pose)
@@ -64,6 +77,8 @@ def main() -> None:
             rec_held = simulate(held, arm, seed=seed)
             rec_moved = simulate(moved, arm, seed=seed)
             paper_run = PaperEstimator().run(rec_held)
+            online = OnlineEstimator(arm, calibration, com=(0, 0, 0)).run(rec_moved)
+            online_mass = np.array([e.mass for e in online])
             rows = []
             for k, stage in enumerate(moved.stages):
                 truth = stage.payload_mass
@@ -82,15 +97,27 @@ def main() -> None:
                 )
                 met += ok
                 total += 1
+                start = moved.starts[k] + WEIGHING_START + WEIGHING_DURATION
+                stop = moved.starts[k] + stage.duration
+                settle = _settling(rec_moved.t, online_mass, truth, start, stop)
+                if truth > 0:
+                    settles.append(settle)
                 rows.append(
                     f"    {stage.name:>8}: paper {1000 * paper:+6.1f} g, held "
                     f"{1000 * fits[0]:+6.1f} g, weighed {1000 * fits[1]:+6.1f} g "
                     f"(c free {1000 * (free.mass - truth):+7.1f} g), "
-                    f"{'met' if ok else 'missed'}"
+                    f"{'met' if ok else 'missed'}; online settled {settle:.2f} s "
+                    "after the manoeuvre"
                 )
             print(f"seed {seed}, POS{pose}:")
             print("\n".join(rows))
     print(f"stages within ⅓ of the paper's error and the bound: {met}/{total}")
+    settles = np.array(settles)
+    print(
+        f"online settled to 5 % (5 g at least) within 0.2 s of the manoeuvre's end: "
+        f"{int((settles <= 0.2).sum())}/{len(settles)} loaded stages "
+        f"(median {np.median(settles):.2f} s)"
+    )
     offset = Scenario(
         "3 cm off",
         (
