@@ -35,7 +35,9 @@ A stage without ``base`` hovers; ``base`` holds exactly one of ``oscillation``
 ``pitch`` [rad] optional) or ``tilt`` (``roll``, ``pitch`` [rad], optional).
 ``direction`` is ``horizontal``, ``vertical`` or a 3-vector. Every problem is
 a :class:`ScenarioError` whose ``field`` is the full path of the culprit
-(``stages[1].base.oscillation.frequency``).
+(``stages[1].base.oscillation.frequency``). The keys are checked against a
+schema (:mod:`cosim.scenario_schema`, pydantic; ``JSON_SCHEMA`` there for
+editors), the values by the scenario's dataclasses.
 
 An optional top-level ``uav`` section couples a UAV co-simulation FMU
 (format: :mod:`cosim.fmu.uav_coupling`; its ``fmu`` path is relative to
@@ -61,33 +63,23 @@ from .exceptions import ScenarioError
 from .scenario import DIRECTIONS, BaseOscillation, BaseTilt, Scenario, Stage
 from .scenario_fields import renamed
 from .scenario_fields import text as as_text
+from .scenario_schema import (
+    OscillationFields,
+    StageFields,
+    TiltFields,
+    check_structure,
+)
+
+# the keys each mapping takes (the schema's, in the file's order)
+_STAGE = tuple(StageFields.model_fields)
+_TILT = tuple(TiltFields.model_fields)
+_OSCILLATION = tuple(OscillationFields.model_fields)
 
 
-def _spec(required: str, optional: str = "") -> dict[str, bool]:
-    return {**dict.fromkeys(required.split(), True), **dict.fromkeys(optional.split())}
-
-
-# field -> required (None: optional)
-_TOP = _spec("name stages", "rate settle start_pose_deg notes uav")
-_STAGE = _spec("name duration pose_deg", "payload_mass payload_com base weighing")
-_BASE = _spec("", "oscillation tilt")
-_OSCILLATION = _spec("direction amplitude frequency", "roll pitch")
-_TILT = _spec("", "roll pitch")
-
-
-def _fields(data: object, path: str, spec: dict) -> dict:
-    # checks the keys of one mapping and converts the values it knows the type of
-    if not isinstance(data, Mapping):
-        raise ScenarioError(path or "scenario", data, "must be a mapping")
+def _fields(data: Mapping, path: str) -> dict:
+    # the keys are the schema's (check_structure); the texts are converted
+    # here, the numbers by the dataclasses (their field names, prefixed)
     prefix = f"{path}." if path else ""
-    # unknown first: a misspelt field is also a missing one, and the typo is the news
-    for key, value in data.items():
-        if key not in spec:
-            known = ", ".join(spec)
-            raise ScenarioError(f"{prefix}{key}", value, f"unknown field ({known})")
-    for key, required in spec.items():
-        if required and key not in data:
-            raise ScenarioError(prefix + key, None, "missing required field")
     return {
         k: _CONVERT[k](v, prefix + k) if k in _CONVERT else v for k, v in data.items()
     }
@@ -96,23 +88,20 @@ def _fields(data: object, path: str, spec: dict) -> dict:
 def _base(data: object, path: str) -> BaseOscillation | BaseTilt | None:
     if data is None:
         return None
-    data = _fields(data, path, _BASE)
-    if len(data) != 1:
-        raise ScenarioError(path, data, "needs exactly one of oscillation, tilt")
-    ((kind, spec),) = data.items()
+    ((kind, spec),) = data.items()  # exactly one (check_structure)
     path = f"{path}.{kind}"
     if kind == "tilt":
-        kw = _fields(spec, path, _TILT)
+        kw = _fields(spec, path)
         with renamed(f"{path}.", {f"base.{k}": k for k in _TILT}):
             return BaseTilt(**kw)
-    kw = _fields(spec, path, _OSCILLATION)
+    kw = _fields(spec, path)
     # the dataclass says "base.amplitude"; here it lives under base.oscillation
     with renamed(f"{path}.", {f"base.{k}": k for k in _OSCILLATION}):
         return BaseOscillation(**kw)
 
 
 def _stage(data: object, path: str) -> Stage:
-    kw = _fields(data, path, _STAGE)
+    kw = _fields(data, path)
     kw["base"] = _base(kw.get("base"), f"{path}.base")
     with renamed(f"{path}."):
         return Stage(**kw)
@@ -129,10 +118,9 @@ def scenario_from_dict(data: object) -> Scenario:
     Durations [s], angles [°], masses [kg], lengths [m], rates [Hz], tilts [rad].
     Raises :class:`ScenarioError` naming the full path of the bad field.
     """
-    kw = _fields(data, "", _TOP)
+    check_structure(data)
+    kw = _fields(data, "")
     raw = kw.pop("stages")
-    if not isinstance(raw, list) or not raw:
-        raise ScenarioError("stages", raw, "must be a non-empty list of stages")
     stages = tuple(_stage(s, f"stages[{i}]") for i, s in enumerate(raw))
     if kw.get("uav") is not None:
         from .fmu.uav_coupling import UavCoupling  # FMU tools only when used

@@ -337,3 +337,22 @@ def test_misspelt_field_is_reported_as_unknown_not_missing():
         lambda: scenario_from_dict(data), "stages[1].base.oscillation.frequncy", 2.0
     )
     assert "unknown" in error.reason
+
+
+def test_the_file_structure_is_a_schema():
+    # the keys the loader takes are the JSON Schema's an editor can use
+    from cosim.scenario_schema import JSON_SCHEMA
+
+    stage = JSON_SCHEMA["$defs"]["StageFields"]
+    assert set(stage["properties"]) == {
+        "name",
+        "duration",
+        "pose_deg",
+        "payload_mass",
+        "payload_com",
+        "base",
+        "weighing",
+    }
+    assert set(stage["required"]) == {"name", "duration", "pose_deg"}
+    assert stage["additionalProperties"] is False
+    assert set(JSON_SCHEMA["required"]) == {"name", "stages"}
