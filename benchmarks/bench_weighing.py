@@ -8,7 +8,8 @@ by the paper's algorithm (the held run, as the paper did) and by the batch
 fit with the demo's calibration, the centre of mass at the grasp point
 (the paper's assumption) and left free. Targets, per stage: skyscale's
 error ≤ ⅓ of the paper's and ≤ 1 % (≤ 2 % at 0.1 kg and below, 5 % at
-36.3 g); printed against the error held still. Then a 0.2 kg object 3 cm
+36.3 g); printed against the error held still; then 273 g under series
+B's oscillations, held and weighed. Then a 0.2 kg object 3 cm
 off the grasp point along the tool's x axis (in the arm's plane), whose
 centre of mass the fit should find within 5 mm. ``--armature`` gives the
 estimators the servos' rotor inertia, as the plant has it (the demo's
@@ -18,10 +19,11 @@ estimators do without: held still it changes nothing).
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
-from cosim import Scenario, Stage, paper_servos, series_a, simulate
+from cosim import BaseOscillation, Scenario, Stage, paper_servos, series_a, simulate
 from cosim.evaluation import fit_calibration, settled
 from cosim.scenario import WEIGHING_DURATION, WEIGHING_START
 from dynamics import ArmModel
@@ -118,6 +120,38 @@ def main() -> None:
         f"{int((settles <= 0.2).sum())}/{len(settles)} loaded stages "
         f"(median {np.median(settles):.2f} s)"
     )
+    # under series B's oscillation: the manoeuvre while the UAV shakes
+    for direction in ("horizontal", "vertical"):
+        shaken = Scenario(
+            f"B {direction} weighed",
+            tuple(
+                Stage(
+                    f"{f} Hz",
+                    10.0,
+                    (45, 45),
+                    0.273,
+                    base=BaseOscillation(direction, 0.05, f),
+                    weighing=True,
+                )
+                for f in (0.5, 2.0)
+            ),
+        )
+        still = Scenario(
+            f"B {direction}",
+            tuple(replace(st, weighing=False) for st in shaken.stages),
+        )
+        cells = []
+        for scenario in (still, shaken):
+            rec = simulate(scenario, arm, seed=seeds[0])
+            for k, stage in enumerate(scenario.stages):
+                part = rec.select(settled(scenario, rec, SKIP, k))
+                fit = BatchEstimator(arm, calibration, com=(0, 0, 0)).fit(part)
+                cells.append(f"{stage.name} {1000 * (fit.mass - 0.273):+.1f} g")
+        print(
+            f"series B {direction}, 273 g at POS(45, 45): held "
+            f"{', '.join(cells[:2])}; weighed {', '.join(cells[2:])} "
+            f"(bound ±{1000 * _limit(0.273):.1f} g)"
+        )
     offset = Scenario(
         "3 cm off",
         (
