@@ -7,9 +7,11 @@ friction shows from both sides, and the payload's inertia and centre of
 mass enter the torques. The plan is a short goal-position trajectory
 around the held pose ``q0`` chosen to make that motion informative:
 
-* the family: per joint ``q_j(t) = q0_j + A_j · sin²(π t / T) · sin(2π n_j t
-  / T + φ_j)`` over the manoeuvre's length T. The sin² envelope starts and
-  ends at the pose with zero speed and acceleration; n_j whole cycles
+* the family: per joint ``q_j(t) = q0_j + A_j · sin²(π t / T) · (sin(2π n_j
+  t / T + φ_j) + s_j)`` over the manoeuvre's length T, s_j = 0 about the
+  pose, or ±1 all to one side for a joint its limit leaves too little
+  room. The sin² envelope starts and ends at the pose with zero speed and
+  acceleration; n_j whole cycles
   (1–3) and the phase φ_j (0 or ¼ cycle) set how the joints move against
   each other; the amplitude A_j is the bound or half of it, each within
   the joint's limits;
@@ -56,7 +58,9 @@ class WeighingPlan:
         t: Times [s] from the manoeuvre's start, 0 … duration (N,).
         q_goal: Goal joint angles [rad] (N, nq), at the pose at both ends.
         q0: The held pose [rad] (nq,).
-        amplitude: Each joint's A_j [rad]; cycles: n_j; phase: φ_j [cycles].
+        amplitude: Each joint's A_j [rad]; cycles: n_j; phase: φ_j [cycles];
+            centre: s_j, the excursion's side (0: about the pose; −1 below
+            it, +1 above it, for a joint near a limit).
         information: The D-criterion, log det of π4's marginal information
             over the components the plan determines [-].
         determined: Which of (m, m·cx, m·cy, m·cz) it determines.
@@ -70,6 +74,7 @@ class WeighingPlan:
     amplitude: np.ndarray
     cycles: np.ndarray
     phase: np.ndarray
+    centre: np.ndarray
     information: float
     determined: np.ndarray
     max_speed: np.ndarray
@@ -91,10 +96,11 @@ class WeighingPlan:
             self.amplitude,
             self.cycles,
             self.phase,
+            self.centre,
         )[0][0]
 
 
-def _trajectory(t, duration, q0, amplitude, cycles, phase):
+def _trajectory(t, duration, q0, amplitude, cycles, phase, centre):
     """q, v, a of the family (module doc) at times t: each (N, nq)."""
     w = np.pi / duration
     env = np.sin(w * t) ** 2
@@ -102,11 +108,13 @@ def _trajectory(t, duration, q0, amplitude, cycles, phase):
     dd_env = 2 * w**2 * np.cos(2 * w * t)
     k = 2 * np.pi * cycles / duration  # (nq,)
     arg = k * t[:, None] + 2 * np.pi * phase
-    s, c = np.sin(arg), np.cos(arg)
+    s, c = np.sin(arg) + centre, np.cos(arg)
     q = q0 + amplitude * env[:, None] * s
     v = amplitude * (d_env[:, None] * s + env[:, None] * k * c)
     a = amplitude * (
-        dd_env[:, None] * s + 2 * d_env[:, None] * k * c - env[:, None] * k**2 * s
+        dd_env[:, None] * s
+        + 2 * d_env[:, None] * k * c
+        - env[:, None] * k**2 * (s - centre)
     )
     return q, v, a
 
@@ -190,15 +198,30 @@ def plan_weighing(
         noise = np.array([c.noise_std or 1.0 for c in cals])
     t = np.arange(0.0, duration + 0.5 / rate, 1.0 / rate)
     t[-1] = duration
-    # each joint's room: the bound, or what its limits leave around q0
-    room = np.minimum(max_amplitude, np.minimum(q0 - low, high - q0))
-    per_joint = list(itertools.product(CYCLES, PHASES, AMPLITUDE_SHARES))
+    below, above = q0 - low, high - q0
+
+    def _sides(j: int) -> list[tuple[float, float]]:
+        """Joint j's (room [rad], side) options: about the pose within the
+        bound and its limits, and, where a limit leaves less than the bound,
+        all to the other side (an excursion of up to twice A there)."""
+        options = [(min(max_amplitude, below[j], above[j]), 0.0)]
+        if min(below[j], above[j]) < max_amplitude:
+            wide = max(below[j], above[j])
+            side = -1.0 if below[j] >= above[j] else 1.0
+            options.append((min(max_amplitude, wide) / 2.0, side))
+        return options
+
+    per_joint = [
+        list(itertools.product(CYCLES, PHASES, AMPLITUDE_SHARES, _sides(j)))
+        for j in range(nq)
+    ]
     best, reasons = None, set()
-    for combo in itertools.product(per_joint, repeat=nq):
+    for combo in itertools.product(*per_joint):
         columns = zip(*combo, strict=True)
-        cycles, phase, share = (np.array(x, dtype=float) for x in columns)
+        cycles, phase, share, side = (np.array(x) for x in columns)
+        room, centre = side.T
         amplitude = share * room
-        q, v, a = _trajectory(t, duration, q0, amplitude, cycles, phase)
+        q, v, a = _trajectory(t, duration, q0, amplitude, cycles, phase, centre)
         speed = np.abs(v).max(axis=0)
         if (speed > max_speed).any():
             reasons.add("max_speed")
@@ -214,12 +237,12 @@ def plan_weighing(
         info = _information(arm, q, v, a, noise)
         score, determined = _d_criterion(info)
         if best is None or score > best[0]:
-            best = (score, determined, amplitude, cycles, phase, q, speed)
+            best = (score, determined, amplitude, cycles, phase, centre, q, speed)
     if best is None:
         raise InvalidInput(
             "plan_weighing", sorted(reasons), "no candidate within these bounds"
         )
-    score, determined, amplitude, cycles, phase, q, speed = best
+    score, determined, amplitude, cycles, phase, centre, q, speed = best
     return WeighingPlan(
         t=t,
         q_goal=q,
@@ -227,6 +250,7 @@ def plan_weighing(
         amplitude=amplitude,
         cycles=cycles,
         phase=phase,
+        centre=centre,
         information=float(score),
         determined=determined,
         max_speed=speed,

@@ -104,3 +104,15 @@ def test_the_batch_fit_uses_the_motion(paper_arm):
         errors.append(abs(fit.fit(part).mass - 0.273))
     # held, the hunting servos' friction leaves 14 g; moved, a few
     assert errors[1] < errors[0] / 3
+
+
+def test_a_joint_at_its_limit_moves_to_one_side(paper_arm):
+    # POS(90, 0): joint 1 at its upper limit has no room about the pose;
+    # the plan moves it below instead (s = −1), within the limits
+    q0 = np.radians([90.0, 0.0])
+    assert q0[0] == pytest.approx(paper_arm.upper_limits[0])
+    plan = plan_weighing(paper_arm, q0, servos=["MX-28", "AX-18A"])
+    assert plan.amplitude[0] > 0 and plan.centre[0] == -1.0
+    assert (plan.q_goal[:, 0] <= paper_arm.upper_limits[0] + 1e-12).all()
+    assert np.ptp(plan.q_goal[:, 0]) > 0.1
+    np.testing.assert_allclose(plan.q_goal[[0, -1]], [q0, q0], atol=1e-12)
