@@ -77,8 +77,8 @@ class BaseProvider(Protocol):
     def after_step(self, t: float, stage: int, q, v, vdot, base: BaseState) -> None: ...
 
 
-def _weighing_plan(arm: ArmModel, servos, stage: Stage):
-    """A stage's weighing manoeuvre (``Stage.weighing``), or None."""
+def _weighing_plan(arm: ArmModel, servos, stage: Stage, k: int):
+    """Stage k's weighing manoeuvre (``Stage.weighing``), or None."""
     if not stage.weighing:
         return None
     from estimator.weighing import plan_weighing
@@ -91,7 +91,7 @@ def _weighing_plan(arm: ArmModel, servos, stage: Stage):
             servos=[s.spec.name for s in servos],
         )
     except InvalidInput as exc:
-        raise ScenarioError(f"{stage.name}: weighing", exc.value, exc.reason) from exc
+        raise ScenarioError(f"stages[{k}].weighing", exc.value, exc.reason) from exc
 
 
 def _bus_recording(
@@ -293,7 +293,9 @@ class ArmSimulation:
             for st in scenario.stages
         ]
         # the weighing manoeuvres, planned at each such stage's pose
-        self.plans = [_weighing_plan(arm, servos, st) for st in scenario.stages]
+        self.plans = [
+            _weighing_plan(arm, servos, st, k) for k, st in enumerate(scenario.stages)
+        ]
         self.attitudes = [stage_attitude(st) for st in scenario.stages]
         # settling: the UAV hovers at the first stage's attitude
         self.settling = BaseState(self.attitudes[0])

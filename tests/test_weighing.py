@@ -116,3 +116,20 @@ def test_a_joint_at_its_limit_moves_to_one_side(paper_arm):
     assert (plan.q_goal[:, 0] <= paper_arm.upper_limits[0] + 1e-12).all()
     assert np.ptp(plan.q_goal[:, 0]) > 0.1
     np.testing.assert_allclose(plan.q_goal[[0, -1]], [q0, q0], atol=1e-12)
+
+
+def test_a_manoeuvre_the_servos_cannot_fly_names_its_stage(paper_arm, monkeypatch):
+    # 5 kg to hold: no candidate within the servos' torque; the simulator
+    # says which stage, before simulating anything
+    import estimator.weighing as weighing
+
+    original = weighing.plan_weighing
+    monkeypatch.setattr(
+        weighing, "plan_weighing", lambda *a, **k: original(*a, **k, max_mass=5.0)
+    )
+    stages = (
+        Stage("ok", 5.0, (45.0, 45.0)),
+        Stage("lift", 5.0, (45.0, 45.0), 0.1, weighing=True),
+    )
+    with pytest.raises(ScenarioError, match=r"stages\[1\]\.weighing"):
+        simulate(Scenario("heavy", stages), paper_arm, seed=0)
