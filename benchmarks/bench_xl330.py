@@ -41,6 +41,7 @@ from estimator import (
     calibrate,
     read_log,
 )
+from estimator.segments import REST_SPEED
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = {
@@ -53,7 +54,6 @@ COLUMNS = {
 ARMATURE = 0.0018141672784458866  # [kg·m²], bam-params/xl330/m1.json
 MASS = 0.49  # [kg] at 0.10 m
 CALIBRATION = ("sin_sin", "up_and_down")
-SLIDING = 0.1  # [rad/s], as estimator.segments.REST_SPEED
 
 
 def _runs(files):
@@ -139,7 +139,7 @@ def _torque_factor(arm, runs) -> None:
                 for q, v, a in zip(rec.q, rec.v, rec.a, strict=True)
             ]
         )
-        moving = np.abs(rec.v[:, 0]) > SLIDING
+        moving = np.abs(rec.v[:, 0]) > REST_SPEED
         v = rec.v[moving, 0]
         design = np.column_stack([rec.tau[moving, 0], -np.sign(v), -v])
         (factor, *_), *_ = np.linalg.lstsq(design, needed[moving], rcond=None)

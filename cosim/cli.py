@@ -301,16 +301,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     )
     for name, cal in result.calibrations.items():
         gain_error = "" if cal.gain_std is None else f" ± {100 * cal.gain_std:.1f} %"
-        load = f"  load friction {cal.load_friction:.3f}" if cal.load_friction else ""
+        extra = f"  load friction {cal.load_friction:.3f}" if cal.load_friction else ""
         if cal.stribeck:
-            load += (
+            extra += (
                 f"  stribeck {cal.stribeck:.4f} N·m at {cal.stribeck_speed:.2f} rad/s"
             )
         print(
             f"{name:<12} gain {cal.gain:.4f}{gain_error}  direction "
             f"{cal.direction:+d}  offset {cal.offset:+.4f} N·m  friction "
             f"±{cal.friction:.4f} N·m  coulomb {cal.coulomb:.4f} N·m  damping "
-            f"{cal.damping:.4f} N·m·s/rad{load}"
+            f"{cal.damping:.4f} N·m·s/rad{extra}"
         )
     print(f"cross-validated RMS error per joint [N·m]: {np.round(result.cv_rms, 5)}")
     result.save(out)

@@ -22,10 +22,12 @@ from .moving_calibration import (
     _LOAD_REASON,
     FRICTION_FAMILIES,
     STRIBECK_GRID,
-    _held_std,
     calibrate_moving,
+    friction_columns,
+    held_out_split,
+    held_std,
 )
-from .payload_model import half_change, point_mass_parameters, regression_data
+from .payload_model import point_mass_parameters, regression_data, timing_variance
 from .recording import Recording, check_arm
 from .segments import pose_groups, segment_rows, static_segments, within_variance
 
@@ -122,21 +124,6 @@ def _payload_series(recording: Recording, payload) -> tuple[np.ndarray, np.ndarr
     return mass, com
 
 
-def _gain_error(model: np.ndarray, error: np.ndarray):
-    """A held-out pose's error as a gain error and a bias, ``e ≈ δ·τ + b``
-    (over its segments' model torques τ): (δ² less its noise scatter², the
-    scatter²), as :func:`estimator.moving_calibration._held_std` takes
-    them; None where the pose's loads do not spread τ."""
-    design = np.column_stack([model, np.ones_like(model)])
-    if np.ptp(model) <= 0 or not np.isfinite(error).all():
-        return None
-    coef, *_ = np.linalg.lstsq(design, error, rcond=None)
-    dof = max(len(error) - 2, 1)
-    scatter = np.sum((error - design @ coef) ** 2) / dof
-    scatter *= np.linalg.pinv(design.T @ design)[0, 0]
-    return coef[0] ** 2 - scatter, scatter
-
-
 #: Sliding samples a joint needs for its sliding friction to be fitted.
 MIN_SLIDING = 20
 
@@ -155,13 +142,11 @@ def _sliding_friction(
     ≥ 0 (friction opposes the motion). The holds' direction term stays as
     their ``hold``. Unchanged with fewer than :data:`MIN_SLIDING` samples."""
     rows = []
-    for data, model in slides:
+    for data, model, timing in slides:
         sliding = data.sliding[:, j]
         if not sliding.any():
             continue
-        reading = data.reading[:, j]
-        change = cal.gain * half_change(reading)
-        spread = data.acceleration_std[:, j] ** 2 + change**2
+        reading, spread = data.reading[:, j], timing[:, j]
         rows.append(
             np.column_stack(
                 [
@@ -210,11 +195,7 @@ def _weighted_friction(excess, weight, side, speed, model, load, shape):
     """One weighted fit of :func:`_sliding_friction` (``shape``: the
     Stribeck (v_s, α), or None): (coefficients by name, weighted residual
     sum of squares, shape). Negative terms are left out one by one."""
-    columns = {"coulomb": side, "viscous": speed}
-    if shape is not None:
-        columns["stribeck"] = side * np.exp(-((np.abs(speed) / shape[0]) ** shape[1]))
-    if load:
-        columns["load_friction"] = side * np.abs(model)
+    columns = friction_columns(side, speed, model, load, shape)
     coef = np.zeros(0)
     while columns:
         design = np.column_stack(list(columns.values())) * weight[:, None]
@@ -414,7 +395,7 @@ def calibrate(
         # after it (friction_side, on every sample)
         held = ~data.sliding.any(axis=1)
         model = data.arm_torque + np.einsum("kji,ki->kj", data.regressor, pis)
-        slides.append((data, model))
+        slides.append((usable, data, model))
         models.append(model[held])
         readings.append(data.reading[held])
         motions.append(data.friction_side[held])
@@ -495,9 +476,9 @@ def calibrate(
                 held_out = cal.load_torque(seg_reading[test, j], seg_motion[test, j])
                 errors[test, j] = seg_model[test, j] - held_out
                 if test.sum() >= 3:  # loads enough at the pose to see a gain
-                    gain_errors[j].append(
-                        _gain_error(seg_model[test, j], errors[test, j])
-                    )
+                    split = held_out_split(seg_model[test, j], errors[test, j])
+                    if split is not None:
+                        gain_errors[j].append(split[0])
         cv_rms = np.sqrt(np.nanmean(errors**2, axis=0))
     # each calibration carries the noise it measured and its own error,
     # through its file too: what the cross-validated error exceeds the
@@ -511,9 +492,15 @@ def calibrate(
             cal,
             noise_std=float(s) if s > 0 else None,
             bias_std=float(b) if np.isfinite(b) else None,
-            gain_std=_held_std([e for e in g if e is not None]),
+            gain_std=held_std(g),
         )
         for cal, s, b, g in zip(fitted, noise_std, own, gain_errors, strict=True)
+    ]
+    # each sliding sample weighed by its timing, the readings at the holds'
+    # gains (the timing of the batch fit, payload_model.timing_variance)
+    slides = [
+        (data, model, timing_variance(arm, rec, data, data.reading * gains))
+        for rec, data, model in slides
     ]
     fitted = [
         _sliding_friction(cal, j, slides, load, stribeck)

@@ -86,7 +86,7 @@ def calibrate_moving(
     Each recording's held-out error (the fit without it, applied to it) is
     split into what a gain error and a constant bias would leave,
     ``e ≈ δ·τ + b``: the root mean square of δ over the recordings (less
-    what the noise alone scatters each δ by, :func:`_held_std`) is each
+    what the noise alone scatters each δ by, :func:`held_std`) is each
     calibration's
     ``gain_std``, that of b its ``bias_std``, what a new recording's torque
     may be off by throughout.
@@ -147,21 +147,15 @@ def calibrate_moving(
                 continue
             predicted = _apply(held, *(x[test] for x in columns[1:]))
             errors.append(model[test, j] - predicted)
-            # the held-out error as a gain error and a bias, e ≈ δ·τ + b, on
-            # the model's exact τ (on the prediction, its noise would pull δ)
-            design = np.column_stack([model[test, j], np.ones(int(test.sum()))])
-            coef, *_ = np.linalg.lstsq(design, errors[-1], rcond=None)
-            # less what the noise alone scatters each estimate by
-            scatter = np.var(errors[-1] - design @ coef) * np.diag(
-                np.linalg.pinv(design.T @ design)
-            )
-            deltas.append((coef[0] ** 2 - scatter[0], scatter[0]))
-            offsets.append((coef[1] ** 2 - scatter[1], scatter[1]))
+            split = held_out_split(model[test, j], errors[-1])
+            if split is not None:
+                deltas.append(split[0])
+                offsets.append(split[1])
         cv_rms.append(
             float(np.sqrt(np.mean(np.concatenate(errors) ** 2))) if errors else np.nan
         )
-        gain_errors.append(_held_std(deltas))
-        biases.append(_held_std(offsets))
+        gain_errors.append(held_std(deltas))
+        biases.append(held_std(offsets))
     fitted = [
         replace(cal, gain_std=g, bias_std=b)
         for cal, g, b in zip(fitted, gain_errors, biases, strict=True)
@@ -177,7 +171,26 @@ def calibrate_moving(
     )
 
 
-def _held_std(estimates) -> float | None:
+def held_out_split(model: np.ndarray, error: np.ndarray):
+    """A held-out recording's (or pose's) error as a gain error and a bias,
+    ``e ≈ δ·τ + b``, over the model's exact torques τ [N·m] (on the
+    prediction, its noise would pull δ): ((δ² less its noise scatter², the
+    scatter²), the same for b), as :func:`held_std` takes them; None where
+    τ does not spread or an error is not finite."""
+    if np.ptp(model) <= 0 or not np.isfinite(error).all():
+        return None
+    design = np.column_stack([model, np.ones_like(model)])
+    coef, *_ = np.linalg.lstsq(design, error, rcond=None)
+    dof = max(len(error) - 2, 1)
+    noise = np.sum((error - design @ coef) ** 2) / dof
+    scatter = noise * np.diag(np.linalg.pinv(design.T @ design))
+    return (
+        (coef[0] ** 2 - scatter[0], scatter[0]),
+        (coef[1] ** 2 - scatter[1], scatter[1]),
+    )
+
+
+def held_std(estimates) -> float | None:
     """The std of an error held per recording, from each held-out
     recording's (estimate² − its noise scatter², scatter²): their mean
     weighted by 1/scatter², so that a recording which hardly fixes the
@@ -210,17 +223,26 @@ def _fit(
     return min(fits, key=lambda fit: fit[1])[0]
 
 
+def friction_columns(side, speed, model, load: bool, shape) -> dict:
+    """A sliding joint's friction regressors, by the calibration's names:
+    ``coulomb`` (the side d), ``viscous`` (v), ``stribeck`` (d·exp(−(|v| /
+    v_s)^α), ``shape`` = (v_s [rad/s], α), or None: none) and, with
+    ``load``, ``load_friction`` (d·|τ|, τ the model's torque [N·m])."""
+    columns = {"coulomb": side, "viscous": speed}
+    if shape is not None:
+        columns["stribeck"] = side * np.exp(-((np.abs(speed) / shape[0]) ** shape[1]))
+    if load:
+        columns["load_friction"] = side * np.abs(model)
+    return columns
+
+
 def _fit_shape(model, reading, side, speed, load, shape):
     """One fit of :func:`_fit` (``shape``: (v_s, α) of a Stribeck column, or
     None): (the calibration, its residual sum of squares). A friction term
     fitted negative (friction that would push the joint along) is left out
     and the rest fitted again without it."""
-    columns = {"slope": model, "level": np.ones_like(model), "c": side, "b": speed}
-    if shape is not None:
-        v_s, alpha = shape
-        columns["s"] = side * np.exp(-((np.abs(speed) / v_s) ** alpha))
-    if load:
-        columns["L"] = side * np.abs(model)
+    friction = friction_columns(side, speed, model, load, shape)
+    columns = {"slope": model, "level": np.ones_like(model), **friction}
     while True:
         design = np.column_stack(list(columns.values()))
         values = np.linalg.lstsq(design, reading, rcond=None)[0]
@@ -229,36 +251,38 @@ def _fit_shape(model, reading, side, speed, load, shape):
         coef = {
             k: v * direction for k, v in coef.items()
         }  # d·r = (τ − o + c s + b v)/g
-        negative = [k for k in ("c", "b", "s", "L") if k in coef and coef[k] < 0]
+        negative = [k for k in friction if k in coef and coef[k] < 0]
         if not negative:
             break
         del columns[negative[0]]
     if not coef["slope"] > 0:
         raise NotEnoughData(2, 1, "the readings do not follow the model's torque")
     gain = 1.0 / coef["slope"]
-    load_friction = coef.get("L", 0.0) * gain
+    load_friction = coef.get("load_friction", 0.0) * gain
     residual = reading - design @ values
-    if "L" in columns:
+    if "load_friction" in columns:
         # refused where its 2σ interval reaches 1 (no physical value then)
         dof = max(len(reading) - design.shape[1], 1)
         sigma2 = np.sum(residual**2) / dof
-        column = list(columns).index("L")
+        column = list(columns).index("load_friction")
         inverse = np.linalg.pinv(design.T @ design)
         load_std = np.sqrt(sigma2 * inverse[column, column]) * gain
         if not load_friction + 2.0 * load_std < 1.0:
             raise Undetermined("load_friction", load_friction, _LOAD_REASON)
     stribeck = {}
-    if "s" in columns:
+    if "stribeck" in columns:
         stribeck = dict(
-            stribeck=coef["s"] * gain, stribeck_speed=v_s, stribeck_exponent=alpha
+            stribeck=coef["stribeck"] * gain,
+            stribeck_speed=shape[0],
+            stribeck_exponent=shape[1],
         )
     cal = ServoCalibration(
         gain,
         -coef["level"] * gain,
         0.0,
         direction,
-        coef.get("c", 0.0) * gain,
-        coef.get("b", 0.0) * gain,
+        coef.get("coulomb", 0.0) * gain,
+        coef.get("viscous", 0.0) * gain,
         load_friction=load_friction,
         **stribeck,
     )

@@ -87,8 +87,6 @@ class RegressionData:
             not slide under a shaking UAV): the fits widen its band there.
         velocity: Joint velocities (N, nq) [rad/s], for the motor's
             back-EMF (``ServoCalibration.damping``).
-        acceleration_std: What the samples' accelerations leave uncertain
-            in the arm's torque (N, nq) [N·m] (:func:`acceleration_std`).
     """
 
     regressor: np.ndarray
@@ -97,7 +95,6 @@ class RegressionData:
     friction_side: np.ndarray
     side_unknown: np.ndarray
     velocity: np.ndarray
-    acceleration_std: np.ndarray
 
     def calibrated(self, calibrations: list[ServoCalibration]) -> np.ndarray:
         """Calibrated load torques (N, nq) [N·m], the direction term and
@@ -125,12 +122,10 @@ class RegressionData:
         """Each sample's direction term (N, nq) [N·m]: the side times the
         sliding friction where a joint slides, its rest term at rest."""
         sliding = self.sliding
-        return self.friction_side * np.column_stack(
+        return np.column_stack(
             [
-                np.where(
-                    sliding[:, j],
-                    cal.sliding_friction(self.velocity[:, j]),
-                    cal.rest_term,
+                cal.direction_term(
+                    self.friction_side[:, j], self.velocity[:, j], sliding[:, j]
                 )
                 for j, cal in enumerate(calibrations)
             ]
@@ -172,7 +167,6 @@ def regression_data(arm: ArmModel, recording: Recording) -> RegressionData:
         side,
         unknown,
         np.zeros((n, arm.nq)) if recording.v is None else np.asarray(recording.v),
-        acceleration_std(arm, recording),
     )
 
 
@@ -183,6 +177,26 @@ def half_change(values: np.ndarray) -> np.ndarray:
     out = np.zeros_like(values, dtype=float)
     out[1:] = 0.5 * np.abs(np.diff(values, axis=0))
     return out
+
+
+def timing_variance(arm: ArmModel, recording: Recording, data, calibrated):
+    """What a moving sample's timing leaves uncertain (N, nq) [N²·m²]: its
+    accelerations (:func:`acceleration_std`) and its reading, taken at its
+    own moment of the sample's interval (the bus reads each register when
+    it gets to it) and so uncertain by half its change since the sample
+    before (:func:`half_change`). Where the arm holds still the change is
+    the noise, counted already: 0 there. The fits weigh such samples by
+    white noise plus this (as a weight on the white).
+
+    Args:
+        arm, recording: What ``data`` (:func:`regression_data`) was made of.
+        calibrated: The calibrated readings (N, nq) [N·m] (only their
+            changes count: a gain is enough).
+    """
+    acceleration = acceleration_std(arm, recording)
+    moving = data.sliding | (acceleration > 0)
+    change = np.where(moving, half_change(calibrated), 0.0)
+    return acceleration**2 + change**2
 
 
 def acceleration_std(arm: ArmModel, recording: Recording) -> np.ndarray:

@@ -215,7 +215,7 @@ def plan_weighing(
         list(itertools.product(CYCLES, PHASES, AMPLITUDE_SHARES, _sides(j)))
         for j in range(nq)
     ]
-    best, reasons = None, set()
+    best, reasons, load = None, set(), Payload(max_mass)
     for combo in itertools.product(*per_joint):
         columns = zip(*combo, strict=True)
         cycles, phase, share, side = (np.array(x) for x in columns)
@@ -227,7 +227,6 @@ def plan_weighing(
             reasons.add("max_speed")
             continue
         if stall is not None:
-            load = Payload(max_mass)
             torque = np.array(
                 [arm.joint_torques(*x, payload=load) for x in zip(q, v, a, strict=True)]
             )

@@ -45,3 +45,28 @@ def motion_signs(q, threshold=MOTION_THRESHOLD):
         signs.append(d)
         lasts.append(q_last)
     return np.array(signs), np.array(lasts)
+
+
+def swing_recording(
+    arm: ArmModel,
+    mass: float,
+    seed: int,
+    noise_std: float,
+    n: int = 1500,
+    rate: float = 100.0,
+) -> Recording:
+    """A one-joint arm swinging ±0.8 rad at 0.4 Hz with ``mass`` [kg] at
+    the tool frame: exact kinematics, the joint torques [N·m] as ``tau``
+    with white noise of ``noise_std`` [N·m] (seeded), ``truth["mass"]``.
+    A test turns the torques into its servo's readings."""
+    t = np.arange(n) / rate
+    w = 2 * np.pi * 0.4
+    q = (0.8 * np.sin(w * t))[:, None]
+    v = (0.8 * w * np.cos(w * t))[:, None]
+    a = (-0.8 * w**2 * np.sin(w * t))[:, None]
+    load = Payload(mass)
+    tau = np.array(
+        [arm.joint_torques(q[k], v[k], a[k], payload=load) for k in range(n)]
+    )
+    tau += noise_std * np.random.default_rng(seed).standard_normal(tau.shape)
+    return Recording(t=t, q=q, tau=tau, v=v, a=a, truth={"mass": np.full(n, mass)})

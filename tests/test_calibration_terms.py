@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from dynamics import ArmModel, Payload
-from dynamics.servo import MX28, XL330, ServoCalibration
+from dynamics.servo import MX28, ServoCalibration
 from estimator import BatchEstimator, Recording, calibrate
 from estimator.calibration import _back_emf
 from estimator.payload_model import acceleration_std
@@ -96,7 +96,6 @@ def test_no_back_emf_is_taken_twice_off_a_current_or_pwm_reading(pendulum):
     # back-EMF already; Present Load is the controller's duty, which does not
     assert _back_emf(pendulum, ["XL330"])[0] == 0.0
     assert _back_emf(pendulum, [MX28.name])[0] == pytest.approx(MX28.back_emf)
-    assert XL330.reading == "current"
 
 
 def test_the_mass_matrix_is_the_torque_per_acceleration():

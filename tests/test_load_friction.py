@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from estimator_data import swing_recording
 
 from dynamics import ArmModel, Payload
 from dynamics.servo import ServoCalibration
@@ -51,21 +52,12 @@ def _readings(cal, tau, side, v):
     return (motor + cal.damping * v - cal.offset) / (cal.gain * cal.direction)
 
 
-def _swing(arm, mass, seed, cal=TRUE, n=1500, rate=100.0):
-    t = np.arange(n) / rate
-    w = 2 * np.pi * 0.4
-    q = (0.8 * np.sin(w * t))[:, None]
-    v = (0.8 * w * np.cos(w * t))[:, None]
-    a = (-0.8 * w**2 * np.sin(w * t))[:, None]
-    tau = np.array(
-        [arm.joint_torques(q[k], v[k], a[k], payload=Payload(mass)) for k in range(n)]
-    )
-    tau += NOISE * np.random.default_rng(seed).standard_normal(tau.shape)
-    rec = Recording(t=t, q=q, tau=tau, v=v, a=a, truth={"mass": np.full(n, mass)})
+def _swing(arm, mass, seed, cal=TRUE):
+    rec = swing_recording(arm, mass, seed, NOISE)
     # the friction's side as the estimators see it: the velocity's sign
     # where the joint slides, its last motion's through each turning point
     side, _ = friction_side(rec)
-    return replace(rec, tau=_readings(cal, tau, side, v))
+    return replace(rec, tau=_readings(cal, rec.tau, side, rec.v))
 
 
 def test_a_moving_calibration_finds_the_load_dependent_friction(pendulum):

@@ -9,14 +9,16 @@ must weigh a payload it has not seen.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from estimator_data import swing_recording
 
-from dynamics import ArmModel, Payload
+from dynamics import ArmModel
 from dynamics.servo import ServoCalibration
-from estimator import BatchEstimator, Recording, calibrate
+from estimator import BatchEstimator, calibrate
 
 URDF = Path(__file__).parent / "data" / "pendulum.urdf"
 TRUE = ServoCalibration(gain=0.8, offset=0.01, direction=-1, coulomb=0.02, damping=0.01)
@@ -28,22 +30,14 @@ def pendulum():
     return ArmModel.from_urdf(URDF, "mount", "tip")
 
 
-def _run(arm, mass, seed, n=1500, rate=100.0):
-    t = np.arange(n) / rate
-    w = 2 * np.pi * 0.4
-    q = (0.8 * np.sin(w * t))[:, None]
-    v = (0.8 * w * np.cos(w * t))[:, None]
-    a = (-0.8 * w**2 * np.sin(w * t))[:, None]
-    tau = np.array(
-        [arm.joint_torques(q[k], v[k], a[k], payload=Payload(mass)) for k in range(n)]
-    )
-    tau += NOISE * np.random.default_rng(seed).standard_normal(tau.shape)
+def _run(arm, mass, seed):
+    rec = swing_recording(arm, mass, seed, NOISE)
     # what the servo reads: the joint torque through the calibration, inverted
-    side = np.sign(v)
-    reading = (tau - TRUE.offset + TRUE.coulomb * side + TRUE.damping * v) / (
+    side, v = np.sign(rec.v), rec.v
+    reading = (rec.tau - TRUE.offset + TRUE.coulomb * side + TRUE.damping * v) / (
         TRUE.gain * TRUE.direction
     )
-    return Recording(t=t, q=q, tau=reading, v=v, a=a, truth={"mass": np.full(n, mass)})
+    return replace(rec, tau=reading)
 
 
 def test_a_moving_calibration_finds_the_servo_again(pendulum):

@@ -145,6 +145,14 @@ class ServoCalibration:
                 self, name, _real(name, getattr(self, name), positive=True)
             )
 
+    def direction_term(self, last_motion, velocity, sliding):
+        """The friction the reading holds along the motion [N·m]:
+        ``last_motion`` times :meth:`sliding_friction` where the joint
+        slides, times :attr:`rest_term` at rest (arguments as
+        :meth:`load_torque`; arrays broadcast)."""
+        friction = np.where(sliding, self.sliding_friction(velocity), self.rest_term)
+        return np.asarray(last_motion, dtype=float) * friction
+
     def sliding_friction(self, velocity):
         """A sliding joint's friction [N·m] at ``velocity`` [rad/s]: Coulomb,
         plus the Stribeck term (0 unless fitted)."""
@@ -192,8 +200,8 @@ class ServoCalibration:
         arr, scalar = _finite(torque_reading, "torque_reading")
         motion, _ = _finite(last_motion, "last_motion")
         speed, _ = _finite(velocity, "velocity")
-        term = np.where(sliding, self.sliding_friction(speed), self.rest_term)
-        torque = self.apply(arr) - motion * term - self.damping * speed
+        torque = self.apply(arr) - self.direction_term(motion, speed, sliding)
+        torque = torque - self.damping * speed
         if self.load_friction:
             torque = torque / (1.0 + motion * self.load_friction * np.sign(torque))
         return _out(torque, scalar)

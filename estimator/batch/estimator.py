@@ -15,13 +15,13 @@ from ..exceptions import BadShape, NotEnoughData
 from ..payload_estimate import PayloadEstimate
 from ..payload_model import (
     calibration_list,
-    half_change,
     hold_static_poses,
     identifiable_mask,
     marginal_covariance,
     mask_covariance,
     point_mass_parameters,
     regression_data,
+    timing_variance,
 )
 from ..recording import Recording, check_arm
 from ..segments import (
@@ -38,20 +38,6 @@ from .solver import point_mass_solver, solve_point_mass
 #: How many of its own standard deviations (√(2/dof)) χ²/dof may exceed 1
 #: for ``valid``.
 CHI2_SIGMAS = 4.0
-
-
-def _timing_variance(data, reading_cal) -> np.ndarray:
-    """What a moving sample's timing leaves uncertain (N, nq) [N²·m²]: its
-    accelerations (``RegressionData.acceleration_std``) and its reading,
-    taken at its own moment of the sample's interval (the bus reads each
-    register when it gets to it) and so uncertain by half its change since
-    the sample before (``payload_model.half_change``). Where the arm
-    holds still the change is the noise, counted already: 0 there. The fits
-    weigh such samples by white noise plus this (as a weight on the
-    white)."""
-    moving = data.sliding | (data.acceleration_std > 0)
-    change = half_change(reading_cal)
-    return data.acceleration_std**2 + np.where(moving, change, 0.0) ** 2
 
 
 class BatchEstimator:
@@ -121,7 +107,8 @@ class BatchEstimator:
             identifiable but ill-conditioned mass is not one to fly with.
         timing: Weigh a moving sample by what its timing leaves uncertain
             (derived accelerations, a reading taken at its own moment:
-            :func:`_timing_variance`) on top of the white noise. Default
+            :func:`~estimator.payload_model.timing_variance`) on top of
+            the white noise. Default
             True, for servo logs; False for accelerations and readings known
             at the sample's instant (analytic or simulated truth). Not with
             ``fit_calibration``, whose readings are held at their rest
@@ -284,7 +271,7 @@ class BatchEstimator:
         # (a fitted gain's readings are held at their rest windows' means,
         # which average their timing: none then)
         timed = self.timing and not self.fit_calibration
-        dynamic = _timing_variance(data, reading_cal) if timed else 0.0
+        dynamic = timing_variance(self.arm, used, data, reading_cal) if timed else 0.0
 
         def sure(weights, variance):
             return weights * variance / (variance + dynamic)
